@@ -87,13 +87,24 @@ def steady_error_deg(trace: SteeringTrace, alpha_deg: np.ndarray, scenario: Scen
 
 
 def course_change_response(trace: SteeringTrace, scenario: Scenario) -> tuple[float | None, float | None]:
-    """(overshoot in deg beyond the target in the turn's direction, time to settle in s)."""
+    """(overshoot in deg beyond the target in the turn's direction, time to settle in s).
+
+    The overshoot is taken over the turn's window: from the order until `recovery_s` after the
+    commanded turn ends (the samples `course_keeping_mask` leaves out), or over the rest of the
+    run if the trace marks no turn. Later excursions are course keeping in the sea, not the
+    turn, and are counted in the RMS error and J. The settling time is the last exit from the
+    ±SETTLE_BAND_DEG band over the rest of the run (None if the run ends outside it)."""
     if scenario.course_change_time is None or scenario.course_target is None or scenario.course_change == 0.0:
         return None, None
     after = trace.time >= scenario.course_change_time
     to_target = np.degrees(wrap_pi_array(trace.heading_lf[after] - scenario.course_target))
     direction = 1.0 if scenario.course_change > 0 else -1.0
-    overshoot = max(0.0, float(np.max(direction * to_target)))
+    turning_after = np.flatnonzero(trace.turning[after].astype(bool))
+    in_turn = np.ones(to_target.size, dtype=bool)
+    if turning_after.size:
+        turn_end = trace.time[after][turning_after[-1]]
+        in_turn = trace.time[after] <= turn_end + scenario.recovery_s
+    overshoot = max(0.0, float(np.max(direction * to_target[in_turn])))
     outside = np.flatnonzero(np.abs(to_target) > SETTLE_BAND_DEG)
     if outside.size == 0:
         settle = 0.0

@@ -15,7 +15,7 @@ Measurements: heading = ψ_lf + ψ_w, rate gyro = r + ψ̇_w + b.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from filterpy.common import van_loan_discretization
@@ -105,13 +105,33 @@ def discretise(a: np.ndarray, b: np.ndarray, gain: np.ndarray, dt: float) -> Dis
 
 
 class DiscreteModel:
-    """Discretised model for any dt, cached (a bounded FIFO) because dt values repeat."""
+    """Discretised model for any dt, cached (a bounded FIFO) because dt values repeat.
 
-    def __init__(self, model: NomotoModel, settings: EstimatorSettings) -> None:
-        self.a, self.b, self.gain = continuous_model(model, settings)
+    A retune of σ_w alone (`retuned`) discretises nothing: the wave states are uncoupled from
+    the low-frequency ones and σ_w enters only through the wave noise's intensity K_w², so F, G
+    and the low-frequency part of Q stay and the wave block of Q (and of Q·hᵀ) scales by
+    (K_w'/K_w)². The retuned model shares the exact, once-computed steps (`_Discretised`) and
+    rescales each on its first use, a few µs instead of an expm on the control tick."""
+
+    def __init__(self, model: NomotoModel, settings: EstimatorSettings,
+                 _shared: _Discretised | None = None) -> None:
         self._settings = settings
+        self._shared = _shared if _shared is not None else _Discretised(model, settings)
+        self.a, self.b = self._shared.a, self._shared.b
+        self._wave_scale = 1.0  # K_w² of these settings over the shared steps' K_w²
+        self.gain = self._shared.gain
+        if settings.wave_filter and _shared is not None:
+            self._wave_scale = (settings.wave_gain / self._shared.wave_gain) ** 2
+            self.gain = self._shared.gain.copy()
+            self.gain[WAVE_RATE, -1] = settings.wave_gain
         self._cache: dict[int, DiscreteStep] = {}
         self._delayed: dict[tuple[Measures, int], DelayedRow] = {}
+
+    def retuned(self, settings: EstimatorSettings) -> DiscreteModel:
+        """The model for new settings that differ from these in σ_w only (else a fresh one)."""
+        if replace(settings, wave_yaw_std=self._shared.settings.wave_yaw_std) == self._shared.settings:
+            return DiscreteModel(self._shared.model, settings, _shared=self._shared)
+        return DiscreteModel(self._shared.model, settings)
 
     def step(self, dt: float) -> DiscreteStep:
         key = int(round(dt * _DT_KEY_SCALE))
@@ -119,7 +139,7 @@ class DiscreteModel:
         if step is None:
             if len(self._cache) >= _CACHE_SIZE:
                 del self._cache[next(iter(self._cache))]
-            step = discretise(self.a, self.b, self.gain, key / _DT_KEY_SCALE)
+            step = self._scaled(self._shared.step(key))
             self._cache[key] = step
         return step
 
@@ -137,11 +157,51 @@ class DiscreteModel:
         if row is None:
             if len(self._delayed) >= _DELAYED_CACHE_SIZE:
                 del self._delayed[next(iter(self._delayed))]
-            age = key[1] / _DT_KEY_SCALE
-            h = measurement_row(measures, self._settings)[0] @ expm(-self.a * age)
+            h, h_input, q_h = self._shared.delayed_row(key)
+            if self._wave_scale != 1.0:
+                q_h = q_h.copy()
+                q_h[WAVE:] *= self._wave_scale
+            row = (h, h_input, q_h)
+            self._delayed[key] = row
+        return row
+
+    def _scaled(self, step: DiscreteStep) -> DiscreteStep:
+        if self._wave_scale == 1.0:
+            return step
+        q = step.Q.copy()
+        q[WAVE:, WAVE:] *= self._wave_scale  # the only block the wave noise reaches
+        return DiscreteStep(dt=step.dt, F=step.F, FT=step.FT, G=step.G, Q=q)
+
+
+class _Discretised:
+    """The exact discretisations of one continuous model, keyed by dt in ns (bounded FIFOs)."""
+
+    def __init__(self, model: NomotoModel, settings: EstimatorSettings) -> None:
+        self.model, self.settings = model, settings
+        self.a, self.b, self.gain = continuous_model(model, settings)
+        self.wave_gain = settings.wave_gain if settings.wave_filter else 0.0
+        self._steps: dict[int, DiscreteStep] = {}
+        self._delayed: dict[tuple[Measures, int], DelayedRow] = {}
+
+    def step(self, key: int) -> DiscreteStep:
+        step = self._steps.get(key)
+        if step is None:
+            if len(self._steps) >= _CACHE_SIZE:
+                del self._steps[next(iter(self._steps))]
+            step = discretise(self.a, self.b, self.gain, key / _DT_KEY_SCALE)
+            self._steps[key] = step
+        return step
+
+    def delayed_row(self, key: tuple[Measures, int]) -> DelayedRow:
+        row = self._delayed.get(key)
+        if row is None:
+            if len(self._delayed) >= _DELAYED_CACHE_SIZE:
+                del self._delayed[next(iter(self._delayed))]
+            measures, age = key[0], key[1] / _DT_KEY_SCALE
+            h = measurement_row(measures, self.settings)[0] @ expm(-self.a * age)
             # Straight from discretise, not through step(): ages jitter over many 1 ms values and
             # must not push the tick intervals (discretised at start-up) out of their cache.
-            step = self._cache.get(key[1]) or discretise(self.a, self.b, self.gain, age)
+            step = self._steps.get(key[1]) or discretise(self.a, self.b, self.gain, age)
             row = (h, float(h @ step.G), step.Q @ h)
             self._delayed[key] = row
         return row

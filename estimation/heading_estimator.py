@@ -242,7 +242,7 @@ class HeadingEstimator(KalmanKernel):
         self._next_retune = time + 0.25 * self.settings.wave_adaptation_time
         if self._waves.retune(self._nominal_var[Measures.HEADING], self._nominal_var[Measures.RATE]):
             tuned = replace(self.settings, wave_frequency=self._waves.frequency, wave_yaw_std=self._waves.yaw_std)
-            self._discrete = DiscreteModel(self.model, tuned)
+            self._discrete = self._discrete.retuned(tuned)
             logger.info("wave model retuned: ω0 %.3f rad/s, σ_w %.2f°", tuned.wave_frequency,
                         math.degrees(tuned.wave_yaw_std))
 

@@ -94,3 +94,44 @@ def test_the_daemon_config_wires_start_floor_and_margin() -> None:
     fixed = parse_config({"vessel": "fast_boat", "estimator": {"wave_yaw_tracking": False}})
     settings = assemble.estimator(fixed, profile).settings
     assert not settings.wave_adaptation and settings.wave_yaw_std == pytest.approx(math.radians(1.0))
+
+
+def test_a_wave_yaw_retune_rescales_the_cached_steps_exactly_without_discretising(monkeypatch) -> None:
+    """Retuning σ_w must not put an expm on the control tick: the retuned model's steps and
+    late-reading rows equal a fresh discretisation, computed from the shared ones by scaling."""
+    from dataclasses import replace
+
+    from minorsky.estimation import NomotoModel, discretisation
+    from minorsky.estimation.readings import Measures
+
+    model = NomotoModel(K=1.25, T=2.0)
+    old = EstimatorSettings(**yaw_tracking())
+    new = replace(old, wave_yaw_std=math.radians(7.5))
+    cached = discretisation.DiscreteModel(model, old)
+    for dt in (0.1, 0.05):
+        cached.step(dt)
+    cached.delayed_row(Measures.HEADING, 1.05)
+    calls: list[float] = []
+    real_discretise = discretisation.discretise
+    monkeypatch.setattr(discretisation, "discretise", lambda *a: calls.append(a[-1]) or real_discretise(*a))
+    retuned = cached.retuned(new)
+    fresh = discretisation.DiscreteModel(model, new)
+    for dt in (0.1, 0.05):
+        calls.clear()
+        step = retuned.step(dt)
+        assert calls == []  # shared, not discretised again
+        expected = fresh.step(dt)
+        np.testing.assert_allclose(step.F, expected.F, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(step.G, expected.G, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(step.Q, expected.Q, rtol=1e-9, atol=1e-18)
+    h, h_input, q_h = retuned.delayed_row(Measures.HEADING, 1.05)
+    h_fresh, h_input_fresh, q_h_fresh = fresh.delayed_row(Measures.HEADING, 1.05)
+    np.testing.assert_allclose(h, h_fresh, rtol=1e-12)
+    assert h_input == pytest.approx(h_input_fresh, rel=1e-12)
+    np.testing.assert_allclose(q_h, q_h_fresh, rtol=1e-9, atol=1e-18)
+    assert not np.allclose(q_h, cached.delayed_row(Measures.HEADING, 1.05)[2])  # the wave part did change
+    # A new wave frequency changes A: that one is a fresh discretisation.
+    moved = cached.retuned(replace(new, wave_frequency=1.2))
+    calls.clear()
+    moved.step(0.1)
+    assert calls == [0.1]

@@ -92,3 +92,24 @@ def test_overshoot_and_settling() -> None:
     overshoot_port, _ = course_change_response(
         trace, Scenario(course_change_time=0.0, course_change=math.radians(-30), course_target=math.radians(40)))
     assert overshoot_port == pytest.approx(30.0)
+
+
+def test_overshoot_is_the_turns_not_a_later_course_keeping_peak() -> None:
+    # Turn ordered at 0 s, commanded turn until 100 s; peak 40.6° at 120 s; then a sea-driven 42.5°
+    # excursion at 300 s, well after the recovery window (60 s): that one is course keeping.
+    n = 400
+    time = np.arange(n, dtype=float)
+    heading = np.concatenate([np.linspace(10, 40.6, 121), np.linspace(40.6, 40, 60), np.full(n - 181, 40.0)])
+    heading[300] = 42.5
+    turning = time < 100.0
+    trace = SteeringTrace(time=time, reference_heading=np.radians(np.full(n, 40.0)), turning=turning,
+                          heading_lf=np.radians(heading), wave_yaw=np.zeros(n), rudder=np.zeros(n))
+    scenario = Scenario(course_change_time=0.0, course_change=math.radians(30), course_target=math.radians(40))
+    overshoot, settle = course_change_response(trace, scenario)
+    assert overshoot == pytest.approx(0.6)
+    assert settle == pytest.approx(301.0)  # the band is left again at 300 s: settling still sees it
+    # The same excursion inside the window (at 150 s) is the turn's.
+    heading[300], heading[150] = 40.0, 42.5
+    trace = SteeringTrace(time=time, reference_heading=np.radians(np.full(n, 40.0)), turning=turning,
+                          heading_lf=np.radians(heading), wave_yaw=np.zeros(n), rudder=np.zeros(n))
+    assert course_change_response(trace, scenario)[0] == pytest.approx(2.5)

@@ -10,7 +10,7 @@ from minorsky.daemon import simulation
 from minorsky.daemon.comparison import CONTROLLERS, RateLag, controller_factory
 from minorsky.daemon.config import load_vessel, parse_config
 from minorsky.daemon.controller import ControlInput
-from tests.conftest import CONFIG_DIR
+from conftest import CONFIG_DIR
 
 HEAD_TO_STARBOARD = ControlInput(heading_error=math.radians(2.0), heading_error_rate=0.0,
                                  heading_error_accel=0.0, rudder_angle=0.0)
