@@ -21,7 +21,7 @@ from minorsky.daemon.gains import (
     second_class_gains,
 )
 from minorsky.daemon.sources import CompassCorrection, ReadingMapper
-from minorsky.daemon.lqr import acceleration_weight_for, koyama_lqr, rate_horizon_for
+from minorsky.daemon.lqr import design_for
 from minorsky.daemon.stability import Lags, check_gains_or_raise, nomoto_to_minorsky
 from minorsky.drivers.nmea0183.source import DEFAULT_MAPPING
 from minorsky.drivers.sim.params import (
@@ -81,22 +81,17 @@ def design_bandwidth(config: Config, profile: VesselProfile, law: str) -> float:
 def lqr_design(config: Config, profile: VesselProfile) -> GainDesign:
     """Second-class gains from the LQR of Koyama's cost (daemon/lqr.py), checked like any other."""
     hull, rudder = profile.vessel, profile.rudder
-    waves = config.estimator.wave_frequency_rad_s
-    horizon = rate_horizon_for(rad(rudder.max_deg), rad(rudder.rate_deg_s), waves)
-    weight = config.control.rudder_weight
-    rho = weight * horizon**2
-    # The rudder-acceleration weight turns the law into the second class behind a low-pass on
-    # its rate order, with the gains re-optimised for that lag (lqr.py): less rudder travel.
-    plain = koyama_lqr(hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, rate_weight=rho, rudder_weight=weight)
-    sigma = acceleration_weight_for(rho, waves if config.estimator.wave_filter else None, plain.bandwidth,
-                                    config.control.acceleration_horizon)
-    design = plain if sigma == 0.0 else koyama_lqr(hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, rate_weight=rho,
-                                                   rudder_weight=weight, acceleration_weight=sigma)
+    # The plain LQR for the rate horizon, and a low-pass on its rate order that cuts rudder travel
+    # (lqr.design_for: the filter's time constant from the wave frequency, none for a quick hull).
+    design, filter_s = design_for(
+        hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, max_angle=rad(rudder.max_deg), max_rate=rad(rudder.rate_deg_s),
+        wave_frequency=config.estimator.wave_frequency_rad_s, wave_filter=config.estimator.wave_filter,
+        rudder_weight=config.control.rudder_weight, filter_horizon=config.control.rate_filter_horizon)
     A, B = minorsky_form(profile)
     gains = design.minorsky_gains
-    margins = check_gains_or_raise(A, B, gains, None, "second", rate_filter=design.rate_filter)
+    margins = check_gains_or_raise(A, B, gains, None, "second", rate_filter=filter_s)
     return GainDesign(gains, "second", design.bandwidth, math.nan, math.nan, A, B, "lqr",
-                      tuple(complex(p) for p in design.poles), margins, design.rate_filter)
+                      tuple(complex(p) for p in design.poles), margins, filter_s)
 
 
 def gain_design(config: Config, profile: VesselProfile, law: str) -> GainDesign:
@@ -180,6 +175,8 @@ def estimator(config: Config, profile: VesselProfile, initial_gyro_bias: float =
         rudder_std=rad(est.rudder_noise_deg),
         yaw_accel_noise=est.yaw_accel_psd,
         initial_rate_std=rad(est.initial_rate_std_deg_s),
+        initial_disturbance_std=rad(min(est.initial_disturbance_deg, est.initial_disturbance_yaw_accel_deg_s2
+                                        * profile.vessel.nomoto_T / profile.vessel.nomoto_K)),
         # ∝ T: the Kalman scan in docs/steering-benchmark.md (J is lowest near 1e-5·T on all four hulls).
         disturbance_noise=est.disturbance_psd_per_T * profile.vessel.nomoto_T,
         gate=est.gate_chi2,

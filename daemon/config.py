@@ -85,9 +85,10 @@ class ControlSection(_Strict):
     rudder_weight: float = Field(
         0.1, gt=0, le=10, description="λ of Koyama's cost mean(α² + λ·δ²) the 'lqr' design minimises"
     )
-    acceleration_horizon: float = Field(
-        1.5, ge=0, le=20, description="'lqr' design: rudder-acceleration weight σ = ρ·(c/ω_wave)², c in rad "
-        "(units of 1/ω_wave); it sets the rate-order filter that cuts rudder travel (0: no filter)"
+    rate_filter_horizon: float = Field(
+        2.0, ge=0, le=20, description="'lqr' design: time constant of the low-pass on the rate order in units "
+        "of 1/ω_wave (2: corner at half the wave frequency), cutting rudder travel; 0: no filter. None is "
+        "designed when the waves are less than 5× faster than the loop"
     )
     rate_filter_s: float | None = Field(
         None, ge=0, le=60, description="time constant of the low-pass on the second-class rate order, s "
@@ -153,6 +154,15 @@ class EstimatorSection(_Strict):
     initial_rate_std_deg_s: float = Field(
         0.6, gt=0, le=20, description="prior std of the rate of turn when the filter starts, deg/s; the first "
         "gyro reading is mostly wave rate (0.5–1°/s in sea state 4), which a wide prior books as a turn"
+    )
+    initial_disturbance_deg: float = Field(
+        10.0, gt=0, le=35, description="prior std of the disturbance (equivalent rudder, e.g. weather helm) when "
+        "the filter starts, deg"
+    )
+    initial_disturbance_yaw_accel_deg_s2: float = Field(
+        2.0, gt=0, le=100, description="caps that prior at the disturbance that gives this yaw acceleration "
+        "(K·δ_d/T), deg/s²: on a quick hull (small T/K) a 10° prior lets the first wave-rate readings pass for "
+        "a big disturbance and the autopilot steers for it (bench startup cells: fast boat max |α| 35° → 13°)"
     )
     yaw_accel_psd: float = Field(
         2e-9, ge=0, le=1e-3, description="process-noise PSD on the yaw acceleration, rad²/s³ (unmodelled yaw "
@@ -220,6 +230,9 @@ class SimSection(_Strict):
     gauss_markov_time_constant_s: float = Field(300.0, gt=0, le=1e5)
     course_change_deg: float = Field(30.0, ge=-180, le=180, description="commanded course change, deg (0: none)")
     course_change_time_s: float = Field(480.0, ge=0, description="when the course change is commanded, s")
+    engage_time_s: float = Field(
+        0.0, ge=0, description="when AUTO is engaged, s (0: at the first estimate; later: as an owner engages a "
+        "running system, after the estimator has settled)")
     gear: SimGearSection = SimGearSection()
     gyrocompass: SimGyrocompassSection = SimGyrocompassSection()
     magnetic: SimMagneticSection = SimMagneticSection()

@@ -124,11 +124,14 @@ def run(spec: SimRun, progress: Callable[[float], None] | None = None) -> SimRes
         from minorsky.daemon.recording import SimRecording, recorded_setup
 
         recording = SimRecording(spec.record, recorded_setup("sim", config, profile, plant.steering, law=spec.law))
-        recording.command(0.0, {"command": "engage"})
-    loop.engage()
+    engage_tick = int(round(config.sim.engage_time_s / dt))
     started = wallclock.perf_counter()
     for k in range(ticks):
         now = k * dt
+        if k == engage_tick:
+            loop.engage()
+            if recording is not None:
+                recording.command(now, {"command": "engage"})
         if k == course_change_tick:
             set_heading = loop.reference_target()
             if set_heading is not None:
