@@ -34,6 +34,10 @@ METRICS = ("koyama_cost", "rms_heading_error_deg", "rms_wave_yaw_deg", "max_abs_
 STEADY_ERROR_TARGET = 0.1   # deg: "zero" steady error, with the noise of a finite window
 OVERSHOOT_TARGET = 1.0      # deg
 LQG_RATIO_TARGET = 1.10
+# AUTO is engaged 30 s into each run, as an owner engages a running system (its estimator settled,
+# the wave-yaw model's first retune at ~18 s); the metrics are those of the engaged samples. The
+# engagement at the very first estimate is its own scenario, `startup`.
+ENGAGE_TIME_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,7 @@ class ScenarioSpec:
     sim: dict[str, Any]
     lags: dict[str, float] = field(default_factory=dict)
     description: str = ""
+    engage_s: float = ENGAGE_TIME_S
 
 
 _QUIET = {"wind_rudder_deg": 0.0, "course_change_deg": 0.0, "duration_s": 600.0}
@@ -58,6 +63,8 @@ SCENARIOS = (
     ScenarioSpec("lags", {**_QUIET, "sea_state": 4, "wind_rudder_deg": 5.0, "wind_step_time_s": 60.0},
                  lags={"heading_s": 1.0, "rate_s": 0.5},
                  description="wind step with T1 = 1 s (gyrocompass latency) and T2 = 0.5 s (α' delayed)"),
+    ScenarioSpec("startup", {**_QUIET, "sea_state": 4, "duration_s": 300.0}, engage_s=0.0,
+                 description="AUTO engaged at the first estimate (power-on), sea state 4, 300 s"),
 )
 QUICK = (("mariner", "fast_boat"), ("ss4", "wind", "turn30"))
 
@@ -65,7 +72,8 @@ QUICK = (("mariner", "fast_boat"), ("ss4", "wind", "turn30"))
 def scenario_config(vessel: str, spec: ScenarioSpec, seed: int) -> tuple[Config, VesselProfile]:
     """The config of one run; the wave filter is tuned to the sea the vessel meets (all laws alike)."""
     profile = load_vessel(REPO / "config" / "vessels" / f"{vessel}.toml")
-    data: dict[str, Any] = {"vessel": vessel, "sim": {**spec.sim, "seed": seed}, "lags": dict(spec.lags)}
+    data: dict[str, Any] = {"vessel": vessel, "sim": {**spec.sim, "seed": seed, "engage_time_s": spec.engage_s},
+                            "lags": dict(spec.lags)}
     config = parse_config(data)
     waves = SimulatedVessel(assemble.sim_params(config, profile), seed=seed).wave_encounter_frequency
     data["estimator"] = {"wave_frequency_rad_s": min(max(waves, 0.06), 5.0)}

@@ -38,15 +38,15 @@ from minorsky.daemon.controller import Gains
 from minorsky.daemon.metrics import KOYAMA_RUDDER_WEIGHT
 
 WAVE_HORIZON = 10.0  # rad: the rate horizon in units of 1/ω_wave
-# rad: the acceleration horizon in units of 1/ω_wave; σ = ρ·(c/ω_wave)² puts the rate filter's
-# corner near ω_wave/2, so wave-frequency and sensor noise are cut while the loop (≥ 5× slower)
-# keeps its phase (bench scan, c = 1–2, mariner/frigate/tanker SS4–6: travel −35–55 % for J +1–9 %).
-ACCELERATION_HORIZON = 1.5
+HULL_HORIZON = 0.25  # the rate horizon's cap in units of the hull's T, when the rate order is filtered
+# rad: the rate filter's time constant in units of 1/ω_wave (corner at ω_wave/2). Bench scan, 3 seeds,
+# c = 0/1.5/2/3 on the Mariner, tanker and frigate in SS2–6: 2 keeps J within a few % of no filter
+# and cuts travel 50–70 % (Mariner SS4 0.070/14.0 → 0.071/5.5 deg², °/min; 3 costs J +5–15 %).
+RATE_FILTER_HORIZON = 2.0
 MIN_WAVE_SEPARATION = 5.0   # ω_wave / loop bandwidth below which no filter is designed
-CORNER_SEPARATION = 10.0    # the filter's corner is kept this many times above the loop bandwidth
 
 __all__ = ["LqgDesign", "koyama_lqr", "design_model", "stationary_cost", "filtered_stationary_cost", "rate_horizon_for",
-           "acceleration_weight_for", "ACCELERATION_HORIZON"]
+           "rate_filter_for", "design_for", "RATE_FILTER_HORIZON"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,31 +159,58 @@ def filtered_stationary_cost(K: float, T: float, n1: float, gains: Gains, rate_f
     return float(np.trace(weight @ covariance))
 
 
-def rate_horizon_for(max_angle: float, max_rate: float, wave_frequency: float | None = None) -> float:
+def rate_horizon_for(max_angle: float, max_rate: float, wave_frequency: float | None = None,
+                     hull_time_constant: float | None = None) -> float:
     """Bryson-style rate horizon (s): the time the gear needs for half rudder, and no shorter than
     10/ω_wave, which keeps the rate path below the wave filter's band (bench scan: J is within a
-    few % of its minimum over τ = 2–80 s for the four hulls in sea states 4 and 6)."""
+    few % of its minimum over τ = 2–80 s for the four hulls in sea states 4 and 6).
+
+    With `hull_time_constant` (passed when the rate filter takes the wave-frequency part out of the
+    rate order, `design_for`) the wave term is capped at HULL_HORIZON·T: a hull whose T is not far
+    above the wave period needs the quicker rudder (bench, frigate, T = 27 s, 3 seeds: SS4
+    J 0.075 → 0.068 deg² at τ = 9.4 → 6.6 s with the filter; the slower hulls are not capped)."""
     horizon = 0.5 * max_angle / max_rate
     if wave_frequency is not None and wave_frequency > 0.0:
-        horizon = max(horizon, WAVE_HORIZON / wave_frequency)
+        wave = WAVE_HORIZON / wave_frequency
+        if hull_time_constant is not None:
+            wave = min(wave, HULL_HORIZON * hull_time_constant)
+        horizon = max(horizon, wave)
     return horizon
 
 
-def acceleration_weight_for(rate_weight: float, wave_frequency: float | None, loop_bandwidth: float,
-                            horizon: float = ACCELERATION_HORIZON) -> float:
-    """σ = ρ·(c/ω_wave)²: a rate held for c/ω_wave costs like that rate changed (Bryson again).
+def rate_filter_for(wave_frequency: float | None, loop_bandwidth: float,
+                    horizon: float = RATE_FILTER_HORIZON) -> float:
+    """Time constant (s) of the low-pass on the rate order: `horizon`/ω_wave (corner at ω_wave/2),
+    which cuts the wave-frequency and sensor noise the static law passes into δ̇.
 
-    0 (no filter) without a wave frequency, with c = 0, or when the waves are less than
+    0 (no filter) without a wave frequency, with horizon 0, or when the waves are less than
     MIN_WAVE_SEPARATION times faster than the loop (`loop_bandwidth`, the slowest pole of the
     plain design): a low-pass needs room between the two bands, else it only slows the loop
-    (the fast boat, ω_wave/ω ≈ 2.6: J +15–40 % in the bench with it)."""
+    (the fast boat, ω_wave/ω ≈ 2.6: J +30 % and more travel in the bench with one)."""
     if wave_frequency is None or not wave_frequency > 0.0 or horizon <= 0.0:
         return 0.0
-    separation = wave_frequency / loop_bandwidth
-    if separation < MIN_WAVE_SEPARATION:
+    if wave_frequency / loop_bandwidth < MIN_WAVE_SEPARATION:
         return 0.0
-    # The filter's corner (≈ ω_wave/c) stays CORNER_SEPARATION× above the loop, so the loop keeps
-    # its phase: the frigate (separation 8.7 in SS4) gets c ≈ 0.87 instead of 1.5 (bench, 3 seeds:
-    # J/J_LQG 1.14 → 1.09 with travel still below pypilot's), the Mariner 1.36, the tanker 1.5.
-    horizon = min(horizon, separation / CORNER_SEPARATION)
-    return rate_weight * (horizon / wave_frequency) ** 2
+    return horizon / wave_frequency
+
+
+def design_for(K: float, T: float, n1: float, *, max_angle: float, max_rate: float,
+               wave_frequency: float | None, wave_filter: bool = True, rudder_weight: float = KOYAMA_RUDDER_WEIGHT,
+               filter_horizon: float = RATE_FILTER_HORIZON) -> tuple[LqgDesign, float]:
+    """The plain LQR on the design model and the rate filter that goes with it: (design, τ_f s).
+
+    `wave_frequency` sets the horizon; `wave_filter` False (the estimator has none) leaves the
+    filter out. The filter follows the plain design (`rate_filter_for`); the gains are the plain LQR's for the
+    rate horizon (`rate_horizon_for`, capped by the hull when filtered). Joint optimisation (a
+    rudder-acceleration weight σ, `koyama_lqr(acceleration_weight=…)`) was measured and not
+    adopted: it re-optimises the gains for σ·u̇², which is not in J, and made them sluggish (bench,
+    3 seeds, engaged after 30 s: frigate SS4 J 0.079 at 7.5 °/min against 0.068 at 6.4 °/min
+    here; Mariner SS4 0.073/6.8 against 0.071/5.5)."""
+    plain = koyama_lqr(K, T, n1, rate_weight=rudder_weight * rate_horizon_for(max_angle, max_rate, wave_frequency)**2,
+                       rudder_weight=rudder_weight)
+    # Without the estimator's wave filter there is no wave band to keep out of the rate order.
+    rate_filter = rate_filter_for(wave_frequency if wave_filter else None, plain.bandwidth, filter_horizon)
+    if rate_filter > 0.0:
+        horizon = rate_horizon_for(max_angle, max_rate, wave_frequency, hull_time_constant=T)
+        plain = koyama_lqr(K, T, n1, rate_weight=rudder_weight * horizon**2, rudder_weight=rudder_weight)
+    return plain, rate_filter

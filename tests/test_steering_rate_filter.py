@@ -1,8 +1,11 @@
-"""The rudder-acceleration-weighted LQR (daemon/lqr.py) and the rate-order filter it implies.
+"""The rate-order filter of the 'lqr' design (daemon/lqr.design_for) and the joint design it replaced.
 
-The design must be the optimum of its own cost (Riccati value = Lyapunov cost of the mapped
-m, n, p and filter; no nearby gain set or filter beats it), reduce to the plain design as σ → 0,
-and the controller must realise exactly that filter. Analytic, no simulation.
+The product's filter is τ_f = c/ω_wave behind the plain LQR gains, none when the waves are too
+close to the loop; the rate horizon is capped at T/4 only where it filters. The joint design (a
+rudder-acceleration weight σ, kept for analysis) must be the optimum of its own cost (Riccati
+value = Lyapunov cost of the mapped m, n, p and filter; no nearby gain set or filter beats it) and
+reduce to the plain design as σ → 0. The controller must realise exactly its filter. Analytic, no
+simulation.
 """
 
 from __future__ import annotations
@@ -18,9 +21,12 @@ from minorsky.daemon.config import load_vessel, parse_config
 from minorsky.daemon.controller import ControlInput, Gains, SecondClassController
 from minorsky.daemon.gains import rate_lag_compensated
 from minorsky.daemon.lqr import (
-    acceleration_weight_for,
+    RATE_FILTER_HORIZON,
+    design_for,
     filtered_stationary_cost,
     koyama_lqr,
+    rate_filter_for,
+    rate_horizon_for,
 )
 
 HULLS = {"mariner": (0.185, 107.3, 1.0), "tanker": (0.136, 773.0, -1.0), "frigate": (0.18, 27.0, 1.0)}
@@ -61,17 +67,29 @@ def test_vanishing_acceleration_weight_gives_the_plain_design() -> None:
 
 
 def test_no_filter_when_the_waves_are_close_to_the_loop() -> None:
-    # ω_wave only 2.6× the loop (the fast boat): no σ; well separated (the tanker, 37×): σ = ρ·(c/ω)².
-    assert acceleration_weight_for(RHO, 1.72, 0.66) == 0.0
-    assert acceleration_weight_for(RHO, 0.88, 0.024, horizon=1.5) == pytest.approx(RHO * (1.5 / 0.88) ** 2)
-    assert acceleration_weight_for(RHO, None, 0.07) == 0.0
+    # ω_wave only 2.6× the loop (the fast boat): none; well separated (the tanker, 37×): c/ω_wave.
+    assert rate_filter_for(1.72, 0.66) == 0.0
+    assert rate_filter_for(0.88, 0.024) == pytest.approx(RATE_FILTER_HORIZON / 0.88)
+    assert rate_filter_for(0.88, 0.024, horizon=0.0) == 0.0
+    assert rate_filter_for(None, 0.07) == 0.0
 
 
-def test_filter_corner_stays_clear_of_the_loop() -> None:
-    # The frigate: waves 8.7× the loop; c is cut to 8.7/10 so the corner ω_wave/c is 10× the loop.
-    separation = 1.064 / 0.1227
-    assert acceleration_weight_for(RHO, 1.064, 0.1227, horizon=1.5) == pytest.approx(
-        RHO * (separation / 10.0 / 1.064) ** 2)
+def test_the_rate_horizon_is_capped_by_the_hull_only_where_the_rate_order_is_filtered() -> None:
+    half_rudder = (math.radians(35.0), math.radians(4.0))
+    assert rate_horizon_for(*half_rudder, 1.06) == pytest.approx(10.0 / 1.06)
+    assert rate_horizon_for(*half_rudder, 1.06, hull_time_constant=27.0) == pytest.approx(27.0 / 4)
+    # Never below the time the gear needs for half rudder.
+    assert rate_horizon_for(*half_rudder, 1.06, hull_time_constant=2.0) == pytest.approx(0.5 * 35.0 / 4.0)
+    K, T, n1 = HULLS["frigate"]
+    frigate, filter_s = design_for(K, T, n1, max_angle=half_rudder[0], max_rate=half_rudder[1], wave_frequency=1.06)
+    assert filter_s == pytest.approx(RATE_FILTER_HORIZON / 1.06)
+    assert frigate.rate_weight == pytest.approx(0.1 * (27.0 / 4) ** 2)
+    fast, none = design_for(1.25, 2.04, 1.0, max_angle=math.radians(30.0), max_rate=math.radians(8.0),
+                            wave_frequency=1.72)
+    assert none == 0.0 and fast.rate_weight == pytest.approx(0.1 * (10.0 / 1.72) ** 2)  # not capped at T/4
+    _, unfiltered = design_for(K, T, n1, max_angle=half_rudder[0], max_rate=half_rudder[1], wave_frequency=1.06,
+                               wave_filter=False)
+    assert unfiltered == 0.0
 
 
 def test_assembled_controller_carries_the_design_filter() -> None:

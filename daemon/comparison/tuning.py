@@ -3,23 +3,26 @@
 All of them start from the product's design bandwidth ω (`assemble.design_bandwidth`: full rudder
 at the configured heading error, the gear rate at ± half rudder, 8× below the wave frequency,
 never below 1/T), so that no law is handicapped by being slower or faster than the others'
-natural choice for the hull.
+natural choice for the hull. Where a rule below names m, n, p they are the pole-placement second
+class at ω (`gains.second_class_gains`), not the product's LQR gains, so that a change to the
+product's design leaves the baselines where they are.
 
 - pypilot basic: pypilot's published default *shape* (D/P = 30 s, DD/D = 0.83 s, PR/P = 5/3) with its
   time ratios scaled by ω_ref/ω (ω_ref = 0.5 rad/s: the 12 m boat's design bandwidth, the size
   pypilot's defaults are for), and the level set so the D path, which acts on the rudder angle
-  like n·α, is as stiff as the product's n.
+  like n·α, is as stiff as the pole-placement n.
 - pypilot absolute: P and D from the product's first-class pole placement (m, n), pypilot's I
   path switched on with an integral time 10/ω (its default I = 0 would leave the wind's α₁ = D/m).
 - ArduPilot Rover: ANG_P = ω; FF = 1/(K·δ_max) (the Rover guide: the feed-forward alone should
-  give the target rate, here from the Nomoto steady turn); rate P = p/δ_max (the product's rudder
-  per unit of rate error) and I = m/(ω·δ_max) (the product's integral action on α once the
-  cascade is expanded); D = 0 as the default; the rate target limited to the vessel's turn rate.
+  give the target rate, here from the Nomoto steady turn); rate P = p/δ_max (the second class's
+  rudder per unit of rate error) and I = m/(ω·δ_max) (its integral action on α once the cascade
+  is expanded); D = 0 as the default; the rate target limited to the vessel's turn rate.
   (Placing the rate loop 1.5–3× faster than ω by pole placement, the Rover guide's advice, is
   stable in calm water but goes unstable in sea state 4 on the ships: the residual wave rate
   drives the rudder into its rate limit.)
-- LQG: `lqg.koyama_lqr` with ρ = λ·τ², τ = `lqg.rate_horizon_for` (half rudder at the gear rate,
-  and at least 10/ω_wave).
+- LQG: the product's plain LQR (`lqr.design_for`: ρ = λ·τ², τ = `lqr.rate_horizon_for`, half rudder
+  at the gear rate and at least 10/ω_wave, capped at T/4 where the product filters its rate order),
+  without the product's rate filter.
 """
 
 from __future__ import annotations
@@ -34,7 +37,8 @@ from minorsky.daemon.comparison.baselines import (
     PypilotAbsoluteGains,
     PypilotBasicGains,
 )
-from minorsky.daemon.comparison.lqg import LqgDesign, koyama_lqr, rate_horizon_for
+from minorsky.daemon.comparison.lqg import LqgDesign, koyama_lqr
+from minorsky.daemon.lqr import design_for
 from minorsky.daemon.config import Config, VesselProfile
 from minorsky.daemon.course_change import turn_limits_for_vessel
 from minorsky.daemon.metrics import KOYAMA_RUDDER_WEIGHT
@@ -73,7 +77,10 @@ def tuning_for(config: Config, profile: VesselProfile, *, rate_horizon: float | 
     K, T, n1 = hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1
     max_angle, max_rate = math.radians(rudder.max_deg), math.radians(rudder.rate_deg_s)
     omega = assemble.design_bandwidth(config, profile, "second")
-    second = assemble.gains(config, profile, "second")
+    # The baselines are scaled from the pole-placement second class at ω, not from the product's
+    # LQR gains: a better product design must not move its competitors.
+    poles = config.model_copy(update={"control": config.control.model_copy(update={"design": "poles", "gains": None})})
+    second = assemble.gain_design(poles, profile, "second").gains
     first = assemble.gain_design(config, profile, "first").gains
 
     scale = PYPILOT_REFERENCE_BANDWIDTH / omega       # pypilot's time ratios, stretched to this hull
@@ -97,7 +104,10 @@ def tuning_for(config: Config, profile: VesselProfile, *, rate_horizon: float | 
         IMAX=1.0,
     )
 
-    horizon = rate_horizon if rate_horizon is not None else rate_horizon_for(
-        max_angle, max_rate, config.estimator.wave_frequency_rad_s if config.estimator.wave_filter else None)
-    lqg = koyama_lqr(K, T, n1, rate_weight=KOYAMA_RUDDER_WEIGHT * horizon**2)
+    if rate_horizon is not None:
+        lqg = koyama_lqr(K, T, n1, rate_weight=KOYAMA_RUDDER_WEIGHT * rate_horizon**2)
+    else:  # the product's own plain LQR (the same rate horizon), without its rate filter
+        lqg, _ = design_for(K, T, n1, max_angle=max_angle, max_rate=max_rate,
+                            wave_frequency=config.estimator.wave_frequency_rad_s,
+                            wave_filter=config.estimator.wave_filter)
     return Tuning(omega, basic, absolute, ardupilot, lqg)
