@@ -78,6 +78,12 @@ def design_bandwidth(config: Config, profile: VesselProfile, law: str) -> float:
     return max(min(rudder_limited, wave_limited), 1.0 / hull.nomoto_T)
 
 
+def filter_horizon(config: Config) -> float:
+    """The 'lqr' design's rate-filter horizon; 0 when the config turns the filter off
+    (`rate_filter_s = 0`), so the gains are designed for a law without one."""
+    return 0.0 if config.control.rate_filter_s == 0.0 else config.control.rate_filter_horizon
+
+
 def lqr_design(config: Config, profile: VesselProfile) -> GainDesign:
     """Second-class gains from the LQR of Koyama's cost (daemon/lqr.py), checked like any other."""
     hull, rudder = profile.vessel, profile.rudder
@@ -86,7 +92,7 @@ def lqr_design(config: Config, profile: VesselProfile) -> GainDesign:
     design, filter_s = design_for(
         hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, max_angle=rad(rudder.max_deg), max_rate=rad(rudder.rate_deg_s),
         wave_frequency=config.estimator.wave_frequency_rad_s, wave_filter=config.estimator.wave_filter,
-        rudder_weight=config.control.rudder_weight, filter_horizon=config.control.rate_filter_horizon)
+        rudder_weight=config.control.rudder_weight, filter_horizon=filter_horizon(config))
     A, B = minorsky_form(profile)
     gains = design.minorsky_gains
     margins = check_gains_or_raise(A, B, gains, None, "second", rate_filter=filter_s)

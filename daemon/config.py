@@ -240,6 +240,16 @@ class SimSection(_Strict):
     rate_gyro: SimRateGyroSection = SimRateGyroSection()
     rudder_sensor: SimRudderSensorSection = SimRudderSensorSection()
 
+    @model_validator(mode="after")
+    def _engaged_in_time(self) -> SimSection:
+        if self.engage_time_s >= self.duration_s:
+            raise ValueError(f"engage_time_s ({self.engage_time_s:g} s) must be before the run ends "
+                             f"(duration_s {self.duration_s:g} s)")
+        if self.course_change_deg != 0.0 and self.engage_time_s >= self.course_change_time_s:
+            raise ValueError(f"engage_time_s ({self.engage_time_s:g} s) must be before the course change "
+                             f"(course_change_time_s {self.course_change_time_s:g} s): a course change needs AUTO")
+        return self
+
 
 class AlarmsSection(_Strict):
     off_heading_limit_deg: float = Field(5.0, gt=0, le=90, description="off-heading alarm limit, deg")

@@ -18,12 +18,14 @@ and u = δ̇_ff − k_α·α − k_r·α' − k_ε·ε is Minorsky's second clas
 Derived in the steering benchmark (docs/steering-benchmark.md), where it is the LQG bound.
 
 Rudder wear (travel, °/min) is Σ|δ̇|, and the noise left in α̂' and ε̂ (gyro, rudder feedback,
-residual wave yaw) reaches δ̇ undamped through a static law. An optional weight σ on the rudder
-ACCELERATION u̇ augments the model with u as a state (x = [α, α', ε, u], input v = u̇, cost
-+ ρ·u² + σ·v²); its LQR law v = −(k_α·α + k_r·α' + k_ε·ε + k_u·u) is exactly the second class above
-(gains divided by k_u) behind a first-order low-pass with time constant 1/k_u on the rate order
-(`LqgDesign.rate_filter`). So the filter and the gains that go with it are one optimum, not a
-filter bolted onto gains designed without it.
+residual wave yaw) reaches δ̇ undamped through a static law. The product puts a first-order
+low-pass of 2/ω_wave on the rate order behind these gains (`design_for`). A joint optimum is also
+available for analysis: a weight σ on the rudder ACCELERATION u̇ augments the model with u as a
+state (x = [α, α', ε, u], input v = u̇, cost + ρ·u² + σ·v²), and its LQR law
+v = −(k_α·α + k_r·α' + k_ε·ε + k_u·u) is exactly the second class (gains divided by k_u) behind a
+low-pass of 1/k_u (`LqgDesign.rate_filter`). It re-optimises the gains for σ·u̇², which J does not
+count, and made them sluggish in the bench, so the product does not use it (`design_for` says by
+how much).
 """
 
 from __future__ import annotations
@@ -212,5 +214,10 @@ def design_for(K: float, T: float, n1: float, *, max_angle: float, max_rate: flo
     rate_filter = rate_filter_for(wave_frequency if wave_filter else None, plain.bandwidth, filter_horizon)
     if rate_filter > 0.0:
         horizon = rate_horizon_for(max_angle, max_rate, wave_frequency, hull_time_constant=T)
-        plain = koyama_lqr(K, T, n1, rate_weight=rudder_weight * horizon**2, rudder_weight=rudder_weight)
+        capped = koyama_lqr(K, T, n1, rate_weight=rudder_weight * horizon**2, rudder_weight=rudder_weight)
+        # The cap makes the loop quicker: the waves must still stand clear of it, else no filter
+        # and no cap (the uncapped plain design).
+        if rate_filter_for(wave_frequency, capped.bandwidth, filter_horizon) > 0.0:
+            return capped, rate_filter
+        return plain, 0.0
     return plain, rate_filter

@@ -115,7 +115,6 @@ class DiscreteModel:
 
     def __init__(self, model: NomotoModel, settings: EstimatorSettings,
                  _shared: _Discretised | None = None) -> None:
-        self._settings = settings
         self._shared = _shared if _shared is not None else _Discretised(model, settings)
         self.a, self.b = self._shared.a, self._shared.b
         self._wave_scale = 1.0  # K_w² of these settings over the shared steps' K_w²

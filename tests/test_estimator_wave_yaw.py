@@ -124,7 +124,9 @@ def test_a_wave_yaw_retune_rescales_the_cached_steps_exactly_without_discretisin
         np.testing.assert_allclose(step.F, expected.F, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(step.G, expected.G, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(step.Q, expected.Q, rtol=1e-9, atol=1e-18)
+    calls.clear()
     h, h_input, q_h = retuned.delayed_row(Measures.HEADING, 1.05)
+    assert calls == []  # the late-reading row too
     h_fresh, h_input_fresh, q_h_fresh = fresh.delayed_row(Measures.HEADING, 1.05)
     np.testing.assert_allclose(h, h_fresh, rtol=1e-12)
     assert h_input == pytest.approx(h_input_fresh, rel=1e-12)

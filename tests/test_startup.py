@@ -71,3 +71,16 @@ def test_the_simulation_engages_at_the_configured_time() -> None:
     assert np.all(np.isfinite(reference[time >= 20.0 - 1e-9]))
     # Before engagement the rudder is not moved by the autopilot.
     assert np.max(np.abs(result.trace["rudder"][time < 20.0 - 1e-9])) < 1e-9
+
+
+@pytest.mark.parametrize(("sim", "named"), [
+    ({"engage_time_s": 900.0, "duration_s": 900.0}, "duration_s"),
+    ({"engage_time_s": 500.0, "course_change_time_s": 480.0, "course_change_deg": 30.0}, "course_change_time_s"),
+])
+def test_an_engagement_after_the_run_or_the_course_change_is_refused(sim: dict[str, float], named: str) -> None:
+    from minorsky.daemon.config import ConfigError
+
+    with pytest.raises(ConfigError, match=named):
+        parse_config({"vessel": "mariner", "sim": sim})
+    # No course change: engaging after its (unused) time is fine.
+    parse_config({"vessel": "mariner", "sim": {**sim, "course_change_deg": 0.0, "duration_s": 1000.0}})

@@ -169,3 +169,14 @@ def test_assembled_controller_compensates_the_configured_rate_lag_of_designed_ga
     assert lagged.p == pytest.approx(plain.p + 0.5 * plain.n) and lagged.n == plain.n
     explicit = {"vessel": "mariner", "lags": {"rate_s": 0.5}, "control": {"gains": {"m": 0.1, "n": 5.0, "p": 50.0}}}
     assert assemble.controller(parse_config(explicit), ship, "second").gains.p == 50.0
+
+
+def test_no_filter_when_the_capped_loop_comes_too_close_to_the_waves() -> None:
+    # The frigate in long waves (ω_wave 0.5): the uncapped loop is just 5× slower than the waves, the
+    # T/4-capped one is not, so neither the filter nor the cap is used.
+    K, T, n1 = HULLS["frigate"]
+    limits = {"max_angle": math.radians(35.0), "max_rate": math.radians(4.0)}
+    design, filter_s = design_for(K, T, n1, **limits, wave_frequency=0.5)
+    uncapped = koyama_lqr(K, T, n1, rate_weight=0.1 * rate_horizon_for(limits["max_angle"], limits["max_rate"], 0.5) ** 2)
+    assert 0.5 / uncapped.bandwidth >= 5.0  # the first test passes...
+    assert filter_s == 0.0 and design.rate_weight == pytest.approx(uncapped.rate_weight)

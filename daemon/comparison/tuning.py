@@ -109,5 +109,6 @@ def tuning_for(config: Config, profile: VesselProfile, *, rate_horizon: float | 
     else:  # the product's own plain LQR (the same rate horizon), without its rate filter
         lqg, _ = design_for(K, T, n1, max_angle=max_angle, max_rate=max_rate,
                             wave_frequency=config.estimator.wave_frequency_rad_s,
-                            wave_filter=config.estimator.wave_filter)
+                            wave_filter=config.estimator.wave_filter, rudder_weight=config.control.rudder_weight,
+                            filter_horizon=assemble.filter_horizon(config))
     return Tuning(omega, basic, absolute, ardupilot, lqg)
