@@ -109,6 +109,6 @@ def tuning_for(config: Config, profile: VesselProfile, *, rate_horizon: float | 
     else:  # the product's own plain LQR (the same rate horizon), without its rate filter
         lqg, _ = design_for(K, T, n1, max_angle=max_angle, max_rate=max_rate,
                             wave_frequency=config.estimator.wave_frequency_rad_s,
-                            wave_filter=config.estimator.wave_filter, rudder_weight=config.control.rudder_weight,
-                            filter_horizon=assemble.filter_horizon(config))
+                            wave_filter=config.estimator.wave_filter, rudder_weight=KOYAMA_RUDDER_WEIGHT,
+                            filter_horizon=assemble.filter_horizon(config))  # the bound is for the metric's λ
     return Tuning(omega, basic, absolute, ardupilot, lqg)
