@@ -84,3 +84,20 @@ def test_an_engagement_after_the_run_or_the_course_change_is_refused(sim: dict[s
         parse_config({"vessel": "mariner", "sim": sim})
     # No course change: engaging after its (unused) time is fine.
     parse_config({"vessel": "mariner", "sim": {**sim, "course_change_deg": 0.0, "duration_s": 1000.0}})
+
+
+def test_a_late_engagement_is_recorded_and_replays_bit_for_bit(tmp_path) -> None:
+    from minorsky.daemon.replay import compare, load_recording, replay
+
+    data = {"vessel": "mariner", "sim": {"seed": 2, "sea_state": 3, "duration_s": 60.0, "engage_time_s": 25.0,
+                                         "course_change_deg": 10.0, "course_change_time_s": 40.0}}
+    out = tmp_path / "late.mcap"
+    run(SimRun(parse_config(data), MARINER, record=out))
+    recording = load_recording(out)
+    engaged_at = [time for time, commands in recording.commands.items()
+                  if any(c["request"]["command"] == "engage" for c in commands)]
+    assert engaged_at == [pytest.approx(25.0)]
+    states = recording.states
+    assert all(s["heading_error"] is None for s in states if s["time"] < 25.0 - 1e-9)
+    assert all(s["heading_error"] is not None for s in states if s["time"] >= 25.0 + 1e-9)
+    assert compare(states, replay(recording).states).exact
