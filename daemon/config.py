@@ -121,7 +121,11 @@ class LagsSection(_Strict):
 class EstimatorSection(_Strict):
     wave_filter: bool = Field(True, description="estimate wave-frequency yaw so the rudder ignores it")
     wave_frequency_rad_s: float = Field(0.95, gt=0.05, le=5, description="dominant wave encounter frequency, rad/s")
-    wave_damping: float = Field(0.1, gt=0, le=1, description="relative damping of the wave model")
+    wave_damping: float = Field(
+        0.1, gt=0, le=1, description="relative damping of the wave model; a quick hull (Nomoto T under "
+        "~10/ω_wave) does better in a seaway with 0.5 (bench, 12 m boat: SS4 J −60 %, SS6 −35 %) and "
+        "answers a sudden wind step more slowly (J +35 %)"
+    )
     wave_yaw_deg: float = Field(
         1.0, gt=0, le=30, description="RMS of the wave-frequency yaw the wave model assumes, deg; with "
         "wave_yaw_tracking the least it assumes (the learned value is only ever raised above it)"
