@@ -40,7 +40,7 @@ from minorsky.daemon.controller import Gains
 from minorsky.daemon.metrics import KOYAMA_RUDDER_WEIGHT
 
 WAVE_HORIZON = 10.0  # rad: the rate horizon in units of 1/ω_wave
-HULL_HORIZON = 0.25  # the rate horizon's cap in units of the hull's T, when the rate order is filtered
+HORIZON_SEPARATION = 15.0  # wave/loop separation at which a filtered design keeps 10/ω_wave (see rate_horizon_for)
 # rad: the rate filter's time constant in units of 1/ω_wave (corner at ω_wave/2). Bench scan, 3 seeds,
 # c = 0/1.5/2/3 on the Mariner, tanker and frigate in SS2–6: 2 keeps J within a few % of no filter
 # and cuts travel 50–70 % (Mariner SS4 0.070/14.0 → 0.071/5.5 deg², °/min; 3 costs J +5–15 %).
@@ -162,20 +162,23 @@ def filtered_stationary_cost(K: float, T: float, n1: float, gains: Gains, rate_f
 
 
 def rate_horizon_for(max_angle: float, max_rate: float, wave_frequency: float | None = None,
-                     hull_time_constant: float | None = None) -> float:
+                     separation: float | None = None) -> float:
     """Bryson-style rate horizon (s): the time the gear needs for half rudder, and no shorter than
     10/ω_wave, which keeps the rate path below the wave filter's band (bench scan: J is within a
     few % of its minimum over τ = 2–80 s for the four hulls in sea states 4 and 6).
 
-    With `hull_time_constant` (passed when the rate filter takes the wave-frequency part out of the
-    rate order, `design_for`) the wave term is capped at HULL_HORIZON·T: a hull whose T is not far
-    above the wave period needs the quicker rudder (bench, frigate, T = 27 s, 3 seeds: SS4
-    J 0.075 → 0.068 deg² at τ = 9.4 → 6.6 s with the filter; the slower hulls are not capped)."""
+    With `separation` (ω_wave over the loop bandwidth of the 10/ω_wave design, passed when the rate
+    filter takes the wave-frequency part out of the rate order, `design_for`) the wave term is
+    scaled by √(separation/HORIZON_SEPARATION): where the waves stand far from the loop the rudder
+    can be held longer, where they are close the loop needs the quicker rudder. Bench, 3 seeds,
+    horizon 6/10/16 rad over ω_wave in SS2–6: the tanker (separation 26–45) is best at 16 in every
+    sea (SS4 J 0.063 → 0.059 deg², travel 3.4 → 2.5 °/min), the frigate (7–10) at 6 (SS4 0.075 →
+    0.066), the Mariner (10–16) flat in J between 6 and 10."""
     horizon = 0.5 * max_angle / max_rate
     if wave_frequency is not None and wave_frequency > 0.0:
         wave = WAVE_HORIZON / wave_frequency
-        if hull_time_constant is not None:
-            wave = min(wave, HULL_HORIZON * hull_time_constant)
+        if separation is not None:
+            wave *= math.sqrt(separation / HORIZON_SEPARATION)
         horizon = max(horizon, wave)
     return horizon
 
@@ -203,21 +206,22 @@ def design_for(K: float, T: float, n1: float, *, max_angle: float, max_rate: flo
 
     `wave_frequency` sets the horizon; `wave_filter` False (the estimator has none) leaves the
     filter out. The filter follows the plain design (`rate_filter_for`); the gains are the plain LQR's for the
-    rate horizon (`rate_horizon_for`, capped by the hull when filtered). Joint optimisation (a
+    rate horizon (`rate_horizon_for`, scaled by the wave/loop separation when filtered). Joint optimisation (a
     rudder-acceleration weight σ, `koyama_lqr(acceleration_weight=…)`) was measured and not
     adopted: it re-optimises the gains for σ·u̇², which is not in J, and made them sluggish (bench,
-    3 seeds, engaged after 30 s: frigate SS4 J 0.079 at 7.5 °/min against 0.068 at 6.4 °/min
+    3 seeds, engaged after 30 s: frigate SS4 J 0.079 at 7.5 °/min against 0.069 at 6.0 °/min
     here; Mariner SS4 0.073/6.8 against 0.071/5.5)."""
     plain = koyama_lqr(K, T, n1, rate_weight=rudder_weight * rate_horizon_for(max_angle, max_rate, wave_frequency)**2,
                        rudder_weight=rudder_weight)
     # Without the estimator's wave filter there is no wave band to keep out of the rate order.
     rate_filter = rate_filter_for(wave_frequency if wave_filter else None, plain.bandwidth, filter_horizon)
     if rate_filter > 0.0:
-        horizon = rate_horizon_for(max_angle, max_rate, wave_frequency, hull_time_constant=T)
-        capped = koyama_lqr(K, T, n1, rate_weight=rudder_weight * horizon**2, rudder_weight=rudder_weight)
-        # The cap makes the loop quicker: the waves must still stand clear of it, else no filter
-        # and no cap (the uncapped plain design).
-        if rate_filter_for(wave_frequency, capped.bandwidth, filter_horizon) > 0.0:
-            return capped, rate_filter
+        separation = wave_frequency / plain.bandwidth
+        horizon = rate_horizon_for(max_angle, max_rate, wave_frequency, separation=separation)
+        scaled = koyama_lqr(K, T, n1, rate_weight=rudder_weight * horizon**2, rudder_weight=rudder_weight)
+        # A shorter horizon makes the loop quicker: the waves must still stand clear of it, else no
+        # filter and the 10/ω_wave design.
+        if rate_filter_for(wave_frequency, scaled.bandwidth, filter_horizon) > 0.0:
+            return scaled, rate_filter
         return plain, 0.0
     return plain, rate_filter

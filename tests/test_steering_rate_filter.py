@@ -1,7 +1,7 @@
 """The rate-order filter of the 'lqr' design (daemon/lqr.design_for) and the joint design it replaced.
 
 The product's filter is τ_f = c/ω_wave behind the plain LQR gains, none when the waves are too
-close to the loop; the rate horizon is capped at T/4 only where it filters. The joint design (a
+close to the loop; the rate horizon is scaled by the wave/loop separation only where it filters. The joint design (a
 rudder-acceleration weight σ, kept for analysis) must be the optimum of its own cost (Riccati
 value = Lyapunov cost of the mapped m, n, p and filter; no nearby gain set or filter beats it) and
 reduce to the plain design as σ → 0. The controller must realise exactly its filter. Analytic, no
@@ -74,19 +74,23 @@ def test_no_filter_when_the_waves_are_close_to_the_loop() -> None:
     assert rate_filter_for(None, 0.07) == 0.0
 
 
-def test_the_rate_horizon_is_capped_by_the_hull_only_where_the_rate_order_is_filtered() -> None:
+def test_the_rate_horizon_scales_with_the_wave_separation_only_where_the_rate_order_is_filtered() -> None:
     half_rudder = (math.radians(35.0), math.radians(4.0))
     assert rate_horizon_for(*half_rudder, 1.06) == pytest.approx(10.0 / 1.06)
-    assert rate_horizon_for(*half_rudder, 1.06, hull_time_constant=27.0) == pytest.approx(27.0 / 4)
+    assert rate_horizon_for(*half_rudder, 1.06, separation=15.0) == pytest.approx(10.0 / 1.06)
+    assert rate_horizon_for(*half_rudder, 1.06, separation=60.0) == pytest.approx(20.0 / 1.06)
     # Never below the time the gear needs for half rudder.
-    assert rate_horizon_for(*half_rudder, 1.06, hull_time_constant=2.0) == pytest.approx(0.5 * 35.0 / 4.0)
+    assert rate_horizon_for(*half_rudder, 1.06, separation=0.5) == pytest.approx(0.5 * 35.0 / 4.0)
     K, T, n1 = HULLS["frigate"]
+    plain = koyama_lqr(K, T, n1, rate_weight=0.1 * (10.0 / 1.06) ** 2)
+    separation = 1.06 / plain.bandwidth
+    assert 5.0 < separation < 15.0  # the frigate: filtered, and a quicker rudder than 10/ω_wave
     frigate, filter_s = design_for(K, T, n1, max_angle=half_rudder[0], max_rate=half_rudder[1], wave_frequency=1.06)
     assert filter_s == pytest.approx(RATE_FILTER_HORIZON / 1.06)
-    assert frigate.rate_weight == pytest.approx(0.1 * (27.0 / 4) ** 2)
+    assert frigate.rate_weight == pytest.approx(0.1 * (10.0 / 1.06) ** 2 * separation / 15.0)
     fast, none = design_for(1.25, 2.04, 1.0, max_angle=math.radians(30.0), max_rate=math.radians(8.0),
                             wave_frequency=1.72)
-    assert none == 0.0 and fast.rate_weight == pytest.approx(0.1 * (10.0 / 1.72) ** 2)  # not capped at T/4
+    assert none == 0.0 and fast.rate_weight == pytest.approx(0.1 * (10.0 / 1.72) ** 2)  # not scaled
     _, unfiltered = design_for(K, T, n1, max_angle=half_rudder[0], max_rate=half_rudder[1], wave_frequency=1.06,
                                wave_filter=False)
     assert unfiltered == 0.0
@@ -171,9 +175,9 @@ def test_assembled_controller_compensates_the_configured_rate_lag_of_designed_ga
     assert assemble.controller(parse_config(explicit), ship, "second").gains.p == 50.0
 
 
-def test_no_filter_when_the_capped_loop_comes_too_close_to_the_waves() -> None:
-    # The frigate in long waves (ω_wave 0.5): the uncapped loop is just 5× slower than the waves, the
-    # T/4-capped one is not, so neither the filter nor the cap is used.
+def test_no_filter_when_the_quicker_loop_comes_too_close_to_the_waves() -> None:
+    # The frigate in long waves (ω_wave 0.5): the 10/ω_wave loop is just 5× slower than the waves, the
+    # one with the shortened horizon is not, so neither the filter nor the shorter horizon is used.
     K, T, n1 = HULLS["frigate"]
     limits = {"max_angle": math.radians(35.0), "max_rate": math.radians(4.0)}
     design, filter_s = design_for(K, T, n1, **limits, wave_frequency=0.5)
