@@ -213,14 +213,28 @@ def write_markdown(cells: dict[str, Any], checks: dict[str, Any], meta: dict[str
     path.write_text("\n".join(lines), encoding="utf-8")
 
 
+def _subset(text: str, known: tuple[str, ...], kind: str, parser: argparse.ArgumentParser) -> tuple[str, ...]:
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    unknown = [name for name in names if name not in known]
+    if unknown or not names:
+        parser.error(f"unknown {kind} {', '.join(unknown) or '(none given)'}; known: {', '.join(known)}")
+    return names
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="mariner and fast boat, ss4/wind/turn30, 1 seed")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per scenario (default 3, quick 1)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--vessels", help=f"comma-separated subset of {','.join(VESSELS)}")
+    parser.add_argument("--scenarios", help=f"comma-separated subset of {','.join(s.name for s in SCENARIOS)}")
     args = parser.parse_args()
     vessels, scenarios = QUICK if args.quick else (VESSELS, tuple(s.name for s in SCENARIOS))
+    if args.vessels:
+        vessels = _subset(args.vessels, VESSELS, "vessel", parser)
+    if args.scenarios:
+        scenarios = _subset(args.scenarios, tuple(s.name for s in SCENARIOS), "scenario", parser)
     seeds = list(range(1, (args.seeds or (1 if args.quick else 3)) + 1))
     jobs = [(v, s, c, seed) for v in vessels for s in scenarios for c in CONTROLLERS for seed in seeds]
     console = Console(width=170)
