@@ -5,9 +5,9 @@ Both laws oppose α: a head to starboard gets port rudder.
 
 - Second class (default): rudder rate order dδ/dt = −(m·α + n·α' + p·α'') + feedforward_rate.
   Gains: m 1/s, n dimensionless, p s. A steady disturbance leaves no steady heading error.
-  Optionally the feedback terms pass a first-order low-pass (`rate_filter`, s): the optimum of
-  the LQR with a rudder-acceleration weight (daemon/lqr.py), which keeps sensor and wave noise
-  out of the rudder's travel; the feedforward is not filtered (a turn stays on the model).
+  Optionally the feedback terms pass a first-order low-pass (`rate_filter`, s; the 'lqr' design
+  uses 2/ω_wave, daemon/lqr.design_for), which keeps sensor and wave noise out of the rudder's
+  travel; the feedforward is not filtered (a turn stays on the model).
 - First class: rudder angle order δ = −(m·α + n·α' + p·α'') + feedforward_angle.
   Gains: m dimensionless, n s, p s². Leaves α₁ = D/m under a steady disturbance D.
 
