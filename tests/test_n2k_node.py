@@ -5,7 +5,7 @@ from __future__ import annotations
 import threading
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import can
 import pytest
@@ -15,14 +15,7 @@ from minorsky.drivers.n2k.bus import CanBus
 from minorsky.drivers.n2k.frames import FastPacketAssembler, can_id, parse_can_id
 from minorsky.drivers.n2k.node import (NULL_ADDRESS, PGN_ADDRESS_CLAIM, PGN_HEARTBEAT, PGN_ISO_ACK,
                                        PGN_ISO_REQUEST, PGN_PGN_LIST, PGN_PRODUCT_INFO, Node, NodeIdentity)
-
-
-def wait_for(predicate: Callable[[], object], timeout: float = 5.0) -> None:
-    until = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > until:
-            raise AssertionError("condition not met in time")
-        time.sleep(0.02)
+from test_n2k_bus import wait_for
 
 
 class Tap:
