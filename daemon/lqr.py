@@ -40,7 +40,7 @@ from minorsky.daemon.controller import Gains
 from minorsky.daemon.metrics import KOYAMA_RUDDER_WEIGHT
 
 WAVE_HORIZON = 10.0  # rad: the rate horizon in units of 1/ω_wave
-HORIZON_SEPARATION = 15.0  # wave/loop separation at which a filtered design keeps 10/ω_wave (see rate_horizon_for)
+HORIZON_SEPARATION = 15.0  # wave/loop separation at which a filtered design keeps 10/ω_wave; linear in it (rate_horizon_for)
 # rad: the rate filter's time constant in units of 1/ω_wave (corner at ω_wave/2). Bench scan, 3 seeds,
 # c = 0/1.5/2/3 on the Mariner, tanker and frigate in SS2–6: 2 keeps J within a few % of no filter
 # and cuts travel 50–70 % (Mariner SS4 0.070/14.0 → 0.071/5.5 deg², °/min; 3 costs J +5–15 %).
@@ -169,16 +169,20 @@ def rate_horizon_for(max_angle: float, max_rate: float, wave_frequency: float | 
 
     With `separation` (ω_wave over the loop bandwidth of the 10/ω_wave design, passed when the rate
     filter takes the wave-frequency part out of the rate order, `design_for`) the wave term is
-    scaled by √(separation/HORIZON_SEPARATION): where the waves stand far from the loop the rudder
-    can be held longer, where they are close the loop needs the quicker rudder. Bench, 3 seeds,
-    horizon 6/10/16 rad over ω_wave in SS2–6: the tanker (separation 26–45) is best at 16 in every
-    sea (SS4 J 0.063 → 0.059 deg², travel 3.4 → 2.5 °/min), the frigate (7–10) at 6 (SS4 0.075 →
-    0.066), the Mariner (10–16) flat in J between 6 and 10."""
+    scaled by separation/HORIZON_SEPARATION: where the waves stand far from the loop the rudder
+    can be held longer, where they are close the loop needs the quicker rudder. Bench, 3 seeds:
+    a scan of 6/10/16 rad over ω_wave in SS2–6 put the tanker (separation 26–45) at 16 or more in
+    every sea and the frigate (7–10) at 6, the Mariner (10–16) flat between 6 and 10; fixed
+    horizons 1.5–20 s then showed the tanker still improving at 20 s (SS2 J 0.0625 at 9 s, 0.0576 at
+    20 s). Linear scaling (tanker ≈ 28 s, frigate 5–6 s, Mariner 9–10 s) met 15 of 32 cells against
+    13 with √(separation/15) (tanker SS2 travel 2.22 → 1.64 °/min, tanker lags 10.5 → 7.9, frigate
+    wind 2.86 → 2.77 deg²; frigate SS6 travel 9.4 → 13.3, above pypilot's 11.4); the exponent 1.5
+    made the tanker's wind step worse (J 2.66 → 2.93)."""
     horizon = 0.5 * max_angle / max_rate
     if wave_frequency is not None and wave_frequency > 0.0:
         wave = WAVE_HORIZON / wave_frequency
         if separation is not None:
-            wave *= math.sqrt(separation / HORIZON_SEPARATION)
+            wave *= separation / HORIZON_SEPARATION
         horizon = max(horizon, wave)
     return horizon
 

@@ -78,7 +78,7 @@ def test_the_rate_horizon_scales_with_the_wave_separation_only_where_the_rate_or
     half_rudder = (math.radians(35.0), math.radians(4.0))
     assert rate_horizon_for(*half_rudder, 1.06) == pytest.approx(10.0 / 1.06)
     assert rate_horizon_for(*half_rudder, 1.06, separation=15.0) == pytest.approx(10.0 / 1.06)
-    assert rate_horizon_for(*half_rudder, 1.06, separation=60.0) == pytest.approx(20.0 / 1.06)
+    assert rate_horizon_for(*half_rudder, 1.06, separation=60.0) == pytest.approx(40.0 / 1.06)
     # Never below the time the gear needs for half rudder.
     assert rate_horizon_for(*half_rudder, 1.06, separation=0.5) == pytest.approx(0.5 * 35.0 / 4.0)
     K, T, n1 = HULLS["frigate"]
@@ -87,7 +87,7 @@ def test_the_rate_horizon_scales_with_the_wave_separation_only_where_the_rate_or
     assert 5.0 < separation < 15.0  # the frigate: filtered, and a quicker rudder than 10/ω_wave
     frigate, filter_s = design_for(K, T, n1, max_angle=half_rudder[0], max_rate=half_rudder[1], wave_frequency=1.06)
     assert filter_s == pytest.approx(RATE_FILTER_HORIZON / 1.06)
-    assert frigate.rate_weight == pytest.approx(0.1 * (10.0 / 1.06) ** 2 * separation / 15.0)
+    assert frigate.rate_weight == pytest.approx(0.1 * (10.0 / 1.06 * separation / 15.0) ** 2)
     fast, none = design_for(1.25, 2.04, 1.0, max_angle=math.radians(30.0), max_rate=math.radians(8.0),
                             wave_frequency=1.72)
     assert none == 0.0 and fast.rate_weight == pytest.approx(0.1 * (10.0 / 1.72) ** 2)  # not scaled

@@ -21,7 +21,7 @@ product's design leaves the baselines where they are.
   stable in calm water but goes unstable in sea state 4 on the ships: the residual wave rate
   drives the rudder into its rate limit.)
 - LQG: the product's plain LQR (`lqr.design_for`: ρ = λ·τ², τ = `lqr.rate_horizon_for`, half rudder
-  at the gear rate and at least 10/ω_wave, scaled by √(separation/15) where the product filters its rate order),
+  at the gear rate and at least 10/ω_wave, scaled by separation/15 where the product filters its rate order),
   without the product's rate filter.
 """
 
