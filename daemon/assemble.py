@@ -145,7 +145,8 @@ def controller(config: Config, profile: VesselProfile, law: str) -> SecondClassC
     designed = gains(config, profile, law)
     if config.control.gains is None:  # a designed law undoes the configured rate lag T2 (explicit gains: as given)
         designed = rate_lag_compensated(designed, config.lags.rate_s)
-    return SecondClassController(designed, **limits, rate_filter=rate_filter(config, profile))
+    return SecondClassController(designed, **limits, rate_filter=rate_filter(config, profile),
+                                 rate_filter_fade_in=config.control.rate_filter_fade_in_s)
 
 
 def course_reference(config: Config, profile: VesselProfile) -> CourseReference:

@@ -102,8 +102,11 @@ def cmd_check(args: argparse.Namespace) -> int:
         ]
         tau = assemble.rate_filter(config, profile)
         if tau > 0.0:  # the filter adds a lag on the rudder: the loop the daemon flies is the quartic
-            tables.append((f"Second class, lags as above, rate filter τ = {tau:.4g} s",
-                           second_class_margins(A, B, gains, lags, tau)))
+            fade = config.control.rate_filter_fade_in_s
+            title = f"Second class, lags as above, rate filter τ = {tau:.4g} s"
+            if fade > 0.0:  # both ends of the fade-in hold, so every τ between does (stability.check_gains_or_raise)
+                title += f" (fading in over {fade:g} s after an engage, from the loop above)"
+            tables.append((title, second_class_margins(A, B, gains, lags, tau)))
     failed = False
     for title, margins in tables:
         console.print(_margins_table(title, margins))
@@ -161,7 +164,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
         A, B = assemble.minorsky_form(profile)
         gains = assemble.gains(config, profile, spec.law)
         check_gains_or_raise(A, B, gains, assemble.lags(config), spec.law,
-                             rate_filter=assemble.rate_filter(config, profile) if spec.law == "second" else 0.0)
+                             rate_filter=assemble.rate_filter(config, profile) if spec.law == "second" else 0.0,
+                             fade_in=spec.law == "second" and config.control.rate_filter_fade_in_s > 0.0)
     except UnstableGainsError as err:
         print(f"minorsky sim: refusing to engage: {err}", file=sys.stderr)
         return EXIT_FAILED

@@ -94,6 +94,11 @@ class ControlSection(_Strict):
         None, ge=0, le=60, description="time constant of the low-pass on the second-class rate order, s "
         "(None: the 'lqr' design's, else 0 = off)"
     )
+    rate_filter_fade_in_s: float = Field(
+        60.0, ge=0, le=600, description="after AUTO is engaged the rate filter's time constant grows from 0 "
+        "to its value over this time, s (0: filtered at once): the engage transient is answered without the "
+        "filter's lag"
+    )
     rate_hz: float = Field(20.0, ge=10, le=50, description="control tick rate, Hz")
     bandwidth_rad_s: float | None = Field(
         None, gt=0, le=5, description="'poles' design: closed-loop natural frequency, rad/s (None: from the vessel)"

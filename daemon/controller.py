@@ -7,7 +7,10 @@ Both laws oppose α: a head to starboard gets port rudder.
   Gains: m 1/s, n dimensionless, p s. A steady disturbance leaves no steady heading error.
   Optionally the feedback terms pass a first-order low-pass (`rate_filter`, s; the 'lqr' design
   uses 2/ω_wave, daemon/lqr.design_for), which keeps sensor and wave noise out of the rudder's
-  travel; the feedforward is not filtered (a turn stays on the model).
+  travel; the feedforward is not filtered (a turn stays on the model). After an engage the
+  filter fades in (`rate_filter_fade_in`, s: its time constant grows from 0): the engage
+  transient (stopping the swing the ship had when AUTO took over) is signal, not noise, and the
+  filter's lag there costs more than it saves.
 - First class: rudder angle order δ = −(m·α + n·α' + p·α'') + feedforward_angle.
   Gains: m dimensionless, n s, p s². Leaves α₁ = D/m under a steady disturbance D.
 
@@ -126,25 +129,42 @@ class SecondClassController(_RudderLaw):
     it, so a slow or stalled gear does not let the order drift away from the real rudder.
     """
 
-    __slots__ = ("rate_filter", "_filtered")
+    __slots__ = ("rate_filter", "rate_filter_fade_in", "_filtered", "_since_reset")
 
     def __init__(self, gains: Gains, max_angle: float, max_rate: float,
-                 tracking_band: float | None = None, rate_filter: float = 0.0) -> None:
+                 tracking_band: float | None = None, rate_filter: float = 0.0,
+                 rate_filter_fade_in: float = 0.0) -> None:
         super().__init__(gains, max_angle, max_rate, tracking_band)
         if not (rate_filter >= 0.0 and math.isfinite(rate_filter)):
             raise ValueError(f"rate_filter must be a finite number >= 0 s, got {rate_filter!r}")
+        if not (rate_filter_fade_in >= 0.0 and math.isfinite(rate_filter_fade_in)):
+            raise ValueError(f"rate_filter_fade_in must be a finite number >= 0 s, got {rate_filter_fade_in!r}")
         self.rate_filter = rate_filter
+        self.rate_filter_fade_in = rate_filter_fade_in
         self._filtered = (0.0, 0.0, 0.0)
+        self._since_reset = math.inf   # never reset: the filter is in (a controller stepped without an engage)
 
     def reset(self, rudder_angle: float = 0.0) -> None:
         super().reset(rudder_angle)
         self._filtered = (0.0, 0.0, 0.0)  # the filtered order starts from rest, like the rudder
+        self._since_reset = 0.0
+
+    @property
+    def rate_filter_now(self) -> float:
+        """The filter's time constant at this moment (s): `rate_filter`, or less while it fades in."""
+        fade_in = self.rate_filter_fade_in
+        if fade_in > 0.0 and self._since_reset < fade_in:
+            return self.rate_filter * self._since_reset / fade_in
+        return self.rate_filter
 
     def step(self, inp: ControlInput, dt: float) -> RudderOrder:
         m_term, n_term, p_term = self._terms(inp, dt)
         if self.rate_filter > 0.0:
-            # Exact step of τ·ẏ = x − y per term, so the telemetry terms still sum to the order.
-            keep = math.exp(-dt / self.rate_filter)
+            self._since_reset += dt
+            tau = self.rate_filter_now
+            # Exact step of τ·ẏ = x − y per term, so the telemetry terms still sum to the order
+            # (τ = 0 at the first tick of a fade-in: the law's own terms).
+            keep = math.exp(-dt / tau) if tau > 0.0 else 0.0
             fm, fn, fp = self._filtered
             m_term = m_term + keep * (fm - m_term)
             n_term = n_term + keep * (fn - n_term)

@@ -124,8 +124,9 @@ def set_gains(daemon: Daemon, request: dict[str, Any]) -> dict[str, Any]:
         gains = Gains(**values)
         A, B = assemble.minorsky_form(daemon.assembly.profile)
         rate_filter = getattr(loop.controller, "rate_filter", 0.0)  # FirstClassController has none
+        fade_in = getattr(loop.controller, "rate_filter_fade_in", 0.0) > 0.0
         check_gains_or_raise(A, B, gains, assemble.lags(daemon.assembly.config), daemon.assembly.config.control.law,
-                             rate_filter)
+                             rate_filter, fade_in=fade_in)
     except (ValueError, UnstableGainsError) as err:
         raise CommandError(f"gains refused: {err}") from None
     loop.controller.gains = gains
@@ -163,7 +164,8 @@ def status(daemon: Daemon) -> dict[str, Any]:
         "ticks": daemon.timing.ticks,
         "gains": {"law": daemon.assembly.config.control.law, "m": loop.controller.gains.m,
                   "n": loop.controller.gains.n, "p": loop.controller.gains.p,
-                  "rate_filter_s": getattr(loop.controller, "rate_filter", 0.0)},
+                  "rate_filter_s": getattr(loop.controller, "rate_filter", 0.0),
+                  "rate_filter_now_s": getattr(loop.controller, "rate_filter_now", 0.0)},
     }
 
 def status_line(daemon: Daemon) -> str:

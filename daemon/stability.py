@@ -263,12 +263,22 @@ def check_gains_or_raise(
     lags: Lags | None = None,
     control_class: str = "second",
     rate_filter: float = 0.0,
+    *,
+    fade_in: bool = False,
 ) -> HurwitzMargins:
     """Return the margins, or raise UnstableGainsError naming every failing condition.
 
     `rate_filter` is the second class's rate-order low-pass (s); the first class has none.
+    `fade_in`: the filter fades in after an engage (its τ grows from 0), so the loop without it
+    is checked too. That covers every τ in between: of the quartic's conditions, the filter
+    inertia and damping are linear in τ and the gyrometer one (Δ3) is a quadratic in τ with
+    leading coefficient −B²·m < 0, so each is positive between two τ where it is (docs/stability.md).
     """
     if control_class == "second":
+        if fade_in and rate_filter > 0.0:
+            unfiltered = second_class_margins(A, B, gains, lags, 0.0)
+            if not unfiltered.stable:
+                raise UnstableGainsError(unfiltered, gains)
         margins = second_class_margins(A, B, gains, lags, rate_filter)
     elif control_class == "first":
         if rate_filter != 0.0:
