@@ -42,6 +42,7 @@ from minorsky.drivers.n2k.slcan_pty import SlcanPtyAdapter
 from minorsky.drivers.nmea0183.emulator import EmulatedInstrument, PtyOutput
 from minorsky.drivers.sim.params import SimParams
 from minorsky.drivers.sim.vessel import SimulatedVessel, VesselTruth
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger("minorsky.emulate.can")
 
@@ -119,8 +120,7 @@ class GearRig:
         self.counts: dict[str, int] = {"heading": 0, "rate": 0, "not_sent": 0}
         self._active: set[str] = set()
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "emulated-ship")
         self._start = clock()
 
     def elapsed(self) -> float:
@@ -138,15 +138,10 @@ class GearRig:
         self.gear.start()
         if self.node is not None:
             self.node.start()
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="emulated-ship", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
         if self.node is not None:
             self.node.stop()
         self.gear.stop()
@@ -179,7 +174,7 @@ class GearRig:
     def _run(self) -> None:
         period = 1.0 / STEP_HZ
         last = self.clock()
-        while not self._stop.wait(period):
+        while not self._worker.wait(period):
             now = self.clock()
             self._apply_faults(now - self._start)
             with self._lock:

@@ -38,7 +38,7 @@ def test_a_failing_gear_sender_raises_gear_link_survives_and_recovers() -> None:
     gear.start(ListSink())
     try:
         wait_for(lambda: node.attempts >= 3)          # it kept trying: the thread did not die
-        assert gear._thread is not None and gear._thread.is_alive()
+        assert gear._worker.alive
         assert alarms and alarms[0][0] is True and "sender failing" in alarms[0][1]
         assert len([a for a in alarms if a[0]]) == 1  # raised once, not once per failure
         node.failing = False
@@ -53,10 +53,10 @@ def test_a_gear_sender_thread_that_ended_raises_gear_link_on_the_next_order() ->
     alarms: list[tuple[bool, str]] = []
     gear = CanSteeringGear(StubNode(), GearSettings(kind="angle"),  # type: ignore[arg-type]
                            report_alarm=lambda bad, reason: alarms.append((bad, reason)))
-    gear._run = lambda: None  # type: ignore[method-assign]  # the thread ends at once
+    gear._worker.target = lambda: None  # the thread ends at once
     gear.start(ListSink())
     try:
-        wait_for(lambda: gear._thread is not None and not gear._thread.is_alive())
+        wait_for(lambda: gear._worker.died)
         assert alarms == []
         gear.order(0.1)
         gear.order(0.1)
@@ -75,7 +75,7 @@ def test_a_bad_snapshot_does_not_end_the_output_thread() -> None:
         output.publish(_snapshot(1.0))
         wait_for(lambda: node.decoded(PGN_HEADING))
         assert node.decoded(PGN_HEADING)[-1]["heading"] == pytest.approx(1.0, abs=1e-4)
-        assert output._thread is not None and output._thread.is_alive()
+        assert output._worker.alive
     finally:
         output.close()
 
@@ -83,10 +83,10 @@ def test_a_bad_snapshot_does_not_end_the_output_thread() -> None:
 def test_publish_raises_once_the_output_thread_has_ended() -> None:
     output = N2kOutput(StubNode())  # type: ignore[arg-type]
     output.publish(_snapshot(0.0))   # not started yet: fine
-    output._run = lambda: None  # type: ignore[method-assign]
+    output._worker.target = lambda: None  # the thread ends at once
     output.start()
     try:
-        wait_for(lambda: output._thread is not None and not output._thread.is_alive())
+        wait_for(lambda: output._worker.died)
         with pytest.raises(RuntimeError, match="ended"):
             output.publish(_snapshot(0.1))
     finally:

@@ -57,16 +57,16 @@ def test_a_failing_item_does_not_end_the_telemetry_thread() -> None:
         publisher.publish(_snapshot(0.0))
         publisher.publish(_snapshot(0.05))
         wait_for(lambda: len(handled) >= 2)
-        assert publisher.put_errors == 1 and publisher._thread is not None and publisher._thread.is_alive()
+        assert publisher.put_errors == 1 and publisher._worker.alive
     finally:
         publisher.close()
 
 
 def test_publish_raises_once_the_telemetry_thread_has_ended() -> None:
     publisher = TelemetryPublisher("v", state_rate_hz=20.0, loop_rate_hz=1.0, queue_size=64, session=lambda: None)
-    publisher._run = lambda: None  # type: ignore[method-assign]
+    publisher._worker.target = lambda: None  # the thread ends at once
     publisher.start()
-    wait_for(lambda: publisher._thread is not None and not publisher._thread.is_alive())
+    wait_for(lambda: publisher._worker.died)
     with pytest.raises(RuntimeError, match="telemetry thread has ended"):
         publisher.publish(_snapshot(0.0))
     publisher.close()

@@ -22,6 +22,7 @@ from minorsky.daemon.snapshot import TickSnapshot, state_message
 from minorsky.daemon.telemetry import messages
 from minorsky.daemon.telemetry.session import vessel_key
 from minorsky.drivers.loop_guard import LoopGuard
+from minorsky.drivers.worker import WorkerThread
 from minorsky.estimation.readings import Reading
 from minorsky.estimation.results import UpdateResult
 
@@ -60,8 +61,7 @@ class TelemetryPublisher:
         self._loop = Decimator(loop_rate_hz)
         self._queue: deque[tuple[Any, ...]] = deque(maxlen=queue_size)
         self._wake = threading.Event()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "zenoh-telemetry", wake=self._wake.set)
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._guard = LoopGuard("zenoh telemetry", log)
         self._held: Updates = {}
@@ -72,8 +72,7 @@ class TelemetryPublisher:
 
     # --- the control thread --------------------------------------------------------------
     def publish(self, snapshot: TickSnapshot) -> None:
-        thread = self._thread
-        if thread is not None and not thread.is_alive() and not self._stop.is_set():
+        if self._worker.died:
             # Nothing would be published: the daemon cuts this output off and raises the OUTPUT alarm.
             raise RuntimeError("the zenoh telemetry thread has ended")
         if snapshot.tick_duration is not None:
@@ -100,14 +99,10 @@ class TelemetryPublisher:
 
     # --- the publisher thread --------------------------------------------------------------
     def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="zenoh-telemetry", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def close(self) -> None:
-        self._stop.set()
-        self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
+        self._worker.stop()
         for publisher in self._publishers.values():
             try:
                 publisher.undeclare()
@@ -116,10 +111,10 @@ class TelemetryPublisher:
         self._publishers.clear()
 
     def _run(self) -> None:
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             self._wake.wait(0.5)
             self._wake.clear()  # cleared before draining: an item queued meanwhile sets it again
-            while self._queue and not self._stop.is_set():
+            while self._queue and not self._worker.stopping:
                 item = self._queue.popleft()
                 try:
                     self._handle(item)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ from typing import Any
 from minorsky.drivers.mavlink.link import MavlinkLink, mavlink
 from minorsky.drivers.mavlink.pwm import PwmCalibration
 from minorsky.drivers.nmea0183.emulator import RealTimeVessel
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -41,8 +41,7 @@ class EmulatedFlightController:
         self.link, self.vessel, self.calibration, self.settings = link, vessel, calibration, settings
         self.counts: Counter[str] = Counter()
         self._override_time: float | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "emulated-fc")
         self._start = time.monotonic()
         link.on("COMMAND_LONG", self._on_command)
         link.on("RC_CHANNELS_OVERRIDE", self._on_override)
@@ -91,19 +90,15 @@ class EmulatedFlightController:
 
     # --- reports out --------------------------------------------------------------------------
     def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="emulated-fc", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
 
     def _run(self) -> None:
         period = 1.0 / STEP_HZ
         next_beat = next_attitude = next_servo = time.monotonic()
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             self.vessel.advance()
             now = time.monotonic()
             if self._override_time is not None and now - self._override_time > RC_OVERRIDE_TIMEOUT_S:
@@ -123,7 +118,7 @@ class EmulatedFlightController:
                 if now >= next_servo:
                     next_servo = max(next_servo + 1.0 / self.settings.servo_hz, now - period)
                     self._servo()
-            self._stop.wait(period)
+            self._worker.wait(period)
 
     def _attitude(self) -> None:
         heading, rate = self.vessel.latest("gyrocompass"), self.vessel.latest("rate_gyro")

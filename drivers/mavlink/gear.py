@@ -26,6 +26,7 @@ from minorsky.drivers.loop_guard import LoopGuard
 from minorsky.drivers.mavlink.link import MavlinkLink, mavlink
 from minorsky.drivers.mavlink.pwm import PwmCalibration
 from minorsky.drivers.mavlink.settings import RudderOutputSection
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +50,7 @@ class MavlinkGear:
         self.report, self.clock = report, clock
         self._lock = threading.Lock()
         self._wake = threading.Event()
-        self._stop = threading.Event()
+        self._worker = WorkerThread(self._run, "mavlink-gear", wake=self._wake.set)
         self._order: float | None = None
         self._order_time = -1e9
         self._released = True
@@ -60,7 +61,6 @@ class MavlinkGear:
         self.acks: dict[int, int] = {}      # COMMAND_ACK result → count, for DO_SET_ACTUATOR
         self._refusals = 0
         self.last_send_time: float | None = None   # monotonic, of the latest order written (bench)
-        self._thread: threading.Thread | None = None
         self._guard = LoopGuard("MAVLink rudder sender")
         link.on("COMMAND_ACK", self._on_ack)
 
@@ -108,16 +108,10 @@ class MavlinkGear:
 
     # --- the sender thread ----------------------------------------------------------------------
     def start(self) -> None:
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="mavlink-gear", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
         # The daemon releases just before it stops us: send what is pending before the link closes.
         while self._releases_pending():
             self.send_due()
@@ -128,7 +122,7 @@ class MavlinkGear:
 
     def _run(self) -> None:
         period = 1.0 / self.settings.order_rate_hz
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             self._wake.wait(period)
             self._wake.clear()
             try:

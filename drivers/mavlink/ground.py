@@ -22,6 +22,7 @@ from typing import Any
 from minorsky.drivers.loop_guard import LoopGuard
 from minorsky.drivers.mavlink.link import MavlinkLink, mavlink
 from minorsky.drivers.mavlink.pwm import PwmCalibration
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -82,8 +83,7 @@ class GroundStation:
         self.autopilot = mavlink.MAV_AUTOPILOT_GENERIC if link.component_id == 1 else mavlink.MAV_AUTOPILOT_INVALID
         self._queue: deque[Heartbeat | Telemetry | StatusText] = deque(maxlen=QUEUE_LENGTH)
         self._wake = threading.Event()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "mavlink-gcs", wake=self._wake.set)
         self._next_heartbeat = -math.inf
         self._next_telemetry = -math.inf
         self._statustext_id = 0
@@ -99,19 +99,14 @@ class GroundStation:
 
     # --- TickOutput -----------------------------------------------------------------------------
     def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="mavlink-gcs", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def close(self) -> None:
-        self._stop.set()
-        self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
 
     def publish(self, snapshot: Any) -> None:
-        if self._thread is not None:   # started (after the drivers, so the watched threads run too)
-            if not self._thread.is_alive():
+        if self._worker.started:   # started (after the drivers, so the watched threads run too)
+            if not self._worker.alive:
                 raise RuntimeError("the MAVLink ground-station sender thread has stopped")
             for name, alive in self._workers.items():
                 if not alive():
@@ -154,7 +149,7 @@ class GroundStation:
     # --- the sender thread ----------------------------------------------------------------------
     def _run(self) -> None:
         cpu = time.thread_time()
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             self._wake.wait(0.5)
             self._wake.clear()
             try:

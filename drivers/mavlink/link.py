@@ -28,6 +28,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from minorsky.drivers.loop_guard import LoopGuard  # noqa: E402
 from minorsky.drivers.mavlink.signing import SAVE_INTERVAL_S, RejectCounter, TimestampStore  # noqa: E402
+from minorsky.drivers.worker import WorkerThread  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -70,8 +71,7 @@ class MavlinkLink:
         self._idle: list[Callable[[float], None]] = []
         self._connection: Any = None
         self._send_lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, f"mavlink-{name}")
         self._last_save = clock()
         self._guard = LoopGuard(f"MAVLink {name}")
 
@@ -104,7 +104,7 @@ class MavlinkLink:
     @property
     def alive(self) -> bool:
         """The reader thread runs (False before start and after stop)."""
-        return self._thread is not None and self._thread.is_alive()
+        return self._worker.alive
 
     def local_port(self) -> int | None:
         """The UDP/TCP port we are bound to (udpin with port 0 picks one)."""
@@ -112,15 +112,10 @@ class MavlinkLink:
         return port.getsockname()[1] if port is not None and hasattr(port, "getsockname") else None
 
     def start(self) -> None:
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"mavlink-{self.name}", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
         with self._send_lock:
             connection, self._connection = self._connection, None
         if connection is not None:
@@ -146,12 +141,12 @@ class MavlinkLink:
 
     # --- reading --------------------------------------------------------------------------------
     def _run(self) -> None:
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             try:
                 self._step()
             except Exception:  # noqa: BLE001 — logged by the guard; the reader (and the FC watch) must go on
                 self._guard.failed("reading")
-                self._stop.wait(READ_TIMEOUT_S)
+                self._worker.wait(READ_TIMEOUT_S)
 
     def _step(self) -> None:
         if self._connection is None:
@@ -160,7 +155,7 @@ class MavlinkLink:
             except (OSError, ValueError) as err:
                 log.error("MAVLink %s: cannot open %s: %s (retrying)", self.name, self.device, err)
                 self._call_idle()
-                self._stop.wait(REOPEN_INTERVAL_S)
+                self._worker.wait(REOPEN_INTERVAL_S)
                 return
         connection = self._connection
         if connection is None:  # stopped meanwhile
@@ -169,7 +164,7 @@ class MavlinkLink:
             message = connection.recv_match(blocking=True, timeout=READ_TIMEOUT_S)
         except OSError as err:  # a serial adapter pulled, a TCP peer gone: keep trying
             log.error("MAVLink %s: read failed: %s", self.name, err)
-            self._stop.wait(READ_TIMEOUT_S)
+            self._worker.wait(READ_TIMEOUT_S)
             message = None
         if message is not None:
             self._dispatch(connection, message)

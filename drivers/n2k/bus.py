@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import can
 
+from minorsky.drivers.worker import WorkerThread
+
 log = logging.getLogger(__name__)
 
 RECV_TIMEOUT_S = 0.1          # bounds how long stop() waits for the reader
@@ -72,8 +74,7 @@ class CanBus:
         self._on_connect: list[Callable[[], None]] = []
         self._bus: can.BusABC | None = None
         self._send_lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, f"can-{description}", logger=log)
         self._last_error_frame: float | None = None
         self._bus_off = False
         self._alarm_reason: str | None = None
@@ -93,7 +94,7 @@ class CanBus:
 
     @property
     def running(self) -> bool:
-        return self._thread is not None
+        return self._worker.started
 
     @property
     def connected(self) -> bool:
@@ -130,17 +131,10 @@ class CanBus:
 
     # --- the reader thread -------------------------------------------------------------------
     def start(self) -> None:
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"can-{self.description}", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            if self._thread.is_alive():
-                log.error("%s: reader thread did not stop within 2 s", self.description)
-            self._thread = None
+        self._worker.stop()   # warns if the reader did not stop in time
         with self._send_lock:
             bus, self._bus = self._bus, None
         if bus is not None:
@@ -174,7 +168,7 @@ class CanBus:
         except _BUS_ERRORS as error:
             delay = self.backoff.failed()
             self._alarm(True, f"CAN bus {self.description} unavailable: {error}")
-            self._stop.wait(delay)
+            self._worker.wait(delay)
             return False
         with self._send_lock:
             self._bus = bus
@@ -190,7 +184,7 @@ class CanBus:
 
     def _run(self) -> None:
         next_state_check = 0.0
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             bus = self._bus
             if bus is None:
                 self._open()

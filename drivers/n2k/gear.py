@@ -30,6 +30,7 @@ from minorsky.drivers.n2k import codec
 from minorsky.drivers.n2k.frames import CanId
 from minorsky.drivers.loop_guard import LoopGuard
 from minorsky.drivers.n2k.node import Node
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -85,8 +86,7 @@ class CanSteeringGear:
         self._order_time = -1e9
         self._released = True
         self._wake = threading.Event()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "can-gear", wake=self._wake.set)
         self._sink: ReadingSink | None = None
         self._last_feedback: float | None = None
         self._link_bad = False
@@ -99,8 +99,7 @@ class CanSteeringGear:
     def _check_sender(self) -> None:
         # A sender thread that ended (it should not: its loop catches each iteration's error)
         # sends nothing: the daemon must know, so gear_link goes up (once).
-        thread = self._thread
-        if thread is not None and not thread.is_alive() and not self._sender_dead:
+        if self._worker.died and not self._sender_dead:
             self._sender_dead = True
             log.error("CAN gear: the sender thread has ended; no orders reach the gear")
             self.report_alarm(True, "CAN gear sender thread ended: no orders reach the gear")
@@ -189,7 +188,7 @@ class CanSteeringGear:
         # What was last put on the bus, and when a changed order last went (repeats do not count).
         last_change, sent_order = -math.inf, None
         last_was_order = False
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             now = self.clock()
             failure: str | None = None
             try:
@@ -258,18 +257,12 @@ class CanSteeringGear:
     # --- Driver ------------------------------------------------------------------------------
     def start(self, sink: ReadingSink) -> None:
         self._sink = sink
-        self._stop.clear()
         self._sender_dead = False
-        self._thread = threading.Thread(target=self._run, name="can-gear", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def stop(self) -> None:
         self.release()
-        self._stop.set()
-        self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
         pgn, fields = self._no_order()
         self._send(pgn, fields, self.clock())   # the last word is "no order"
         self._sink = None

@@ -36,6 +36,7 @@ from minorsky.drivers.n2k.frames import CanId
 from minorsky.drivers.n2k.node import FUNCTION_RUDDER, Node, NodeIdentity
 from minorsky.drivers.sim.gear import SteeringGear as GearModel
 from minorsky.drivers.sim.params import GearParams
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -87,8 +88,7 @@ class EmulatedSteeringGear:
         self._command: GearCommand | None = None
         self._order_time = -1e9
         self._frozen: GearCommand | None = None    # the "stuck" fault's order
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "emulated-gear")
         self._started_bus = False
         self.watchdog_stops = 0
 
@@ -201,15 +201,10 @@ class EmulatedSteeringGear:
             self.bus.start()
             self._started_bus = True
         self.node.start()
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="emulated-gear", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
         self.node.stop()
         if self._started_bus:
             self.bus.stop()
@@ -218,7 +213,7 @@ class EmulatedSteeringGear:
     def _run(self) -> None:
         last = self.clock()
         next_report = last
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             now = self.clock()
             if self.run_thread:
                 self.step(min(now - last, 0.2))
@@ -226,7 +221,7 @@ class EmulatedSteeringGear:
             if now >= next_report:
                 next_report = now + self.report_period
                 self._report()
-            self._stop.wait(self.step_period)
+            self._worker.wait(self.step_period)
 
     def stats(self) -> dict[str, Any]:
         return {"counts": dict(self.counts), "watchdog_stops": self.watchdog_stops,

@@ -31,6 +31,7 @@ from minorsky.drivers.n2k.frames import (GLOBAL_ADDRESS, NULL_ADDRESS, CanId, Fa
                                          fast_packet_frames, parse_can_id)
 from minorsky.drivers.n2k.requests import (PGN_ADDRESS_CLAIM, PGN_HEARTBEAT, PGN_ISO_ACK, PGN_ISO_REQUEST,
                                            PGN_PGN_LIST, PGN_PRODUCT_INFO, RequestResponder)
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -114,8 +115,7 @@ class Node:
         self._sequences: Counter[int] = Counter()
         self._heartbeats = 0
         self._next_heartbeat = 0.0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "n2k-node")
         self._requests = RequestResponder(self)
         bus.add_listener(self._on_frame)
         bus.on_connect(self.reclaim)
@@ -140,17 +140,12 @@ class Node:
         return self.send_from(source, pgn, payload, priority, destination)
 
     def start(self) -> None:
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="n2k-node", daemon=True)
-        self._thread.start()
+        self._worker.start()
         if self.bus.connected:
             self.reclaim()
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
 
     # --- sending -----------------------------------------------------------------------------
     def send_from(self, source: int, pgn: int, payload: bytes, priority: int | None,
@@ -179,7 +174,7 @@ class Node:
 
     def reclaim(self) -> None:
         """Claim again (the bus came back, or we recovered from bus-off), keeping our address if we can."""
-        if self._thread is None:
+        if not self._worker.started:
             return  # not started: start() claims
         with self._lock:
             address = self._candidate if self.state in ("claimed", "claiming") else self.preferred_address
@@ -274,7 +269,7 @@ class Node:
 
     # --- the timer thread --------------------------------------------------------------------
     def _run(self) -> None:
-        while not self._stop.wait(TIMER_PERIOD_S):
+        while not self._worker.wait(TIMER_PERIOD_S):
             now = self.clock()
             with self._lock:
                 settled = self.state == "claiming" and now - self._claim_time >= CLAIM_WAIT_S

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 import time
 from collections import Counter, deque
 from collections.abc import Callable
@@ -20,6 +19,7 @@ from minorsky.drivers.n2k import codec
 from minorsky.drivers.n2k.gear import SentOrder
 from minorsky.drivers.loop_guard import LoopGuard
 from minorsky.drivers.n2k.node import Node
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -112,13 +112,11 @@ class N2kOutput:
         self._latest: Snapshot | None = None
         self._fresh = False
         self._sid = 0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "n2k-output")
         self._guard = LoopGuard("N2K output", log)
 
     def publish(self, snapshot: Snapshot) -> None:
-        thread = self._thread
-        if thread is not None and not thread.is_alive():
+        if self._worker.died:
             # Nothing would go out: the daemon cuts this output off and raises the OUTPUT alarm.
             raise RuntimeError("the NMEA 2000 output's sender thread has ended")
         if self._fresh:
@@ -126,15 +124,10 @@ class N2kOutput:
         self._latest, self._fresh = snapshot, True   # reference stores: atomic under the GIL
 
     def start(self) -> None:
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="n2k-output", daemon=True)
-        self._thread.start()
+        self._worker.start()
 
     def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()
 
     def _send(self, pgn: int, fields: dict[str, Any] | None, now: float) -> None:
         if fields is None:
@@ -152,7 +145,7 @@ class N2kOutput:
 
     def _run(self) -> None:
         next_publish = next_control = self.clock()
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             now = self.clock()
             snapshot, self._fresh = self._latest, False
             try:
@@ -168,4 +161,4 @@ class N2kOutput:
             except Exception:  # noqa: BLE001 — one bad snapshot must not end the sender (guard logs it)
                 self.counts["errors"] += 1
                 self._guard.failed()
-            self._stop.wait(max(0.001, min(next_publish, next_control) - self.clock()))
+            self._worker.wait(max(0.001, min(next_publish, next_control) - self.clock()))

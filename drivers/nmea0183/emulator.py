@@ -31,6 +31,7 @@ from minorsky.drivers.nmea0183.framing import render
 from minorsky.drivers.nmea0183.output import NmeaOutput
 from minorsky.drivers.sim.params import SimParams
 from minorsky.drivers.sim.vessel import SimulatedVessel, VesselTruth
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -252,8 +253,7 @@ class EmulatedInstrument:
         self._frozen_value: float | None = None
         self._last_value: float | None = None
         self._spikes_done = 0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, f"emulate-{self.kind}")
 
     def _value(self) -> float | None:
         """The instrument's latest sample in the sentence's unit (°, ROT °/min)."""
@@ -316,9 +316,7 @@ class EmulatedInstrument:
     def start(self) -> None:
         if self.output is None:
             raise ValueError("an instrument needs an output to run")
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"emulate-{self.kind}", daemon=True)
-        self._thread.start()
+        self._worker.start()
         log.info("emulated %s: %s at %.1f Hz on %s", self.kind, self.formatter, self.rate_hz,
                  self.output.description)
 
@@ -327,7 +325,7 @@ class EmulatedInstrument:
         period = 1.0 / self.rate_hz
         deadline = time.monotonic()
         warned = False
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             data = self.sentence()
             if data is not None:
                 self.output.write(data)
@@ -339,10 +337,7 @@ class EmulatedInstrument:
             now = time.monotonic()
             if deadline < now:  # overran: skip, as an instrument would, not burst
                 deadline = now + period
-            self._stop.wait(deadline - now)
+            self._worker.wait(deadline - now)
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._worker.stop()

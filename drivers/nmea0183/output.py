@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import serial
 
 from minorsky.drivers.nmea0183.encoders import HeadingControlData, encode_alr, encode_hdt, encode_htd, encode_rot, encode_rsa
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -91,9 +92,8 @@ class NmeaOutput:
             link = serial.Serial(serial_port, baud, write_timeout=0)
             self._serial = _Peer(f"serial {serial_port} @ {baud}", port=link)
         self._lock = threading.Lock()  # guards stats between the tick and the sender
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="nmea-output", daemon=True)
-        self._thread.start()
+        self._worker = WorkerThread(self._run, "nmea-output", logger=log)
+        self._worker.start()
         log.info("NMEA output on tcp %s:%d%s", host, self.port,
                  f" and {self._serial.name}" if self._serial else "")
 
@@ -115,10 +115,7 @@ class NmeaOutput:
         return True
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        if self._thread.is_alive():
-            log.error("NMEA output: sender thread did not stop within 2 s")
+        self._worker.stop()   # warns if the sender did not stop in time
         self._listener.close()
         for peer in self._clients:
             peer.close()
@@ -133,7 +130,7 @@ class NmeaOutput:
 
     # --- the sender thread -------------------------------------------------------------------
     def _run(self) -> None:
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             lines = self._take_lines()
             self._accept()
             self._discard_input()

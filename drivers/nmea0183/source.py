@@ -20,6 +20,7 @@ from minorsky.drivers.nmea0183.framing import LineReader, SentenceError, parse_s
 from minorsky.drivers.nmea0183.sentences import decode
 from minorsky.drivers.nmea0183.transports import (Backoff, SerialTransport, TcpClientTransport, Transport,
                                                   TransportError, UdpTransport)
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -72,8 +73,7 @@ class Nmea0183Source:
         self._counts: Counter[str] = Counter()
         self._reader = LineReader(self._counts)
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, f"nmea-{name}", logger=log)
 
     @property
     def stats(self) -> dict[str, int]:
@@ -116,21 +116,14 @@ class Nmea0183Source:
 
     # --- Driver ----------------------------------------------------------------------------
     def start(self, sink: ReadingSink) -> None:
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, args=(sink,), name=f"nmea-{self.name}", daemon=True)
-        self._thread.start()
+        self._worker.start(sink)
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            if self._thread.is_alive():
-                log.error("%s: reader thread did not stop within 2 s", self.name)
-            self._thread = None
+        self._worker.stop()   # warns if the reader did not stop in time
 
     def _run(self, sink: ReadingSink) -> None:
         connected = False
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             try:
                 if not connected:
                     self.transport.open()
@@ -145,7 +138,7 @@ class Nmea0183Source:
                 connected = False
                 delay = self.backoff.failed()
                 log.warning("%s: %s; retrying in %.1f s", self.name, error, delay)
-                self._stop.wait(delay)
+                self._worker.wait(delay)
                 continue
             if not data:
                 continue

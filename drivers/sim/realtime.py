@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 from minorsky.drivers.base import RawReading, ReadingSink
 from minorsky.drivers.sim.vessel import SimulatedVessel
+from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
 
@@ -36,8 +37,7 @@ class SimulatedVesselDriver:
         self._order: float | None = None
         self._order_time = -1e9
         self._released = True
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._worker = WorkerThread(self._run, "sim-vessel")
         self.watchdog_stops = 0  # times the gear stopped itself for want of orders
         self.silenced: set[str] = set()  # fault injection: instruments that have gone quiet
         self.reversed_wiring = False     # fault injection: the gear's motor wired the wrong way round
@@ -81,13 +81,10 @@ class SimulatedVesselDriver:
 
     # --- Driver ---------------------------------------------------------------------------
     def start(self, sink: ReadingSink) -> None:
-        self._thread = threading.Thread(target=self._run, args=(sink,), name="sim-vessel", daemon=True)
-        self._thread.start()
+        self._worker.start(sink)
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
+        self._worker.stop()
         self.vessel.close()
 
     def _run(self, sink: ReadingSink) -> None:
@@ -100,7 +97,7 @@ class SimulatedVesselDriver:
     def _simulate(self, sink: ReadingSink) -> None:
         deadline = self.clock()
         last = deadline
-        while not self._stop.is_set():
+        while not self._worker.stopping:
             now = self.clock()
             dt = now - last
             if dt > 0.0:
@@ -114,4 +111,4 @@ class SimulatedVesselDriver:
             deadline += self.step_period
             if deadline < now:  # overran: skip, do not try to catch up in a burst
                 deadline = now + self.step_period
-            self._stop.wait(max(0.0, deadline - self.clock()))
+            self._worker.wait(max(0.0, deadline - self.clock()))
