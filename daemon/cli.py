@@ -81,7 +81,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     console = Console()
     law = args.controller or config.control.law
     A, B = assemble.minorsky_form(profile)
-    gains = assemble.gains(config, profile, law)
+    gains = assemble.controller(config, profile, law).gains   # what is flown: designed gains carry p += n·T2
     lags = assemble.lags(config)
     console.print(f"[bold]{path}[/bold]: valid. Vessel: {profile.vessel.name} "
                   f"(A = T/K = {A:.4g} s², B = n1/K = {B:.4g} s); {law} class.")
@@ -91,6 +91,8 @@ def cmd_check(args: argparse.Namespace) -> int:
         source = f"LQR of Koyama's cost on the Nomoto model, λ = {config.control.rudder_weight}"
     else:
         source = "pole placement on the Nomoto model"
+    if config.control.gains is None and config.lags.rate_s > 0.0:
+        source += f", p + n·T2 for the {config.lags.rate_s:g} s rate lag"
     console.print(f"Gains ({source}): m = {gains.m:.6g}, n = {gains.n:.6g}, p = {gains.p:.6g}")
     if law == "first":
         tables = [("First class (no lags)", first_class_margins(A, B, gains))]
@@ -162,7 +164,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
                              record=Path(args.record) if args.record else None)
     try:
         A, B = assemble.minorsky_form(profile)
-        gains = assemble.gains(config, profile, spec.law)
+        gains = assemble.controller(config, profile, spec.law).gains
         check_gains_or_raise(A, B, gains, assemble.lags(config), spec.law,
                              rate_filter=assemble.rate_filter(config, profile) if spec.law == "second" else 0.0,
                              fade_in=spec.law == "second" and config.control.rate_filter_fade_in_s > 0.0)

@@ -95,7 +95,8 @@ class ControlSection(_Strict):
         "(None: the 'lqr' design's, else 0 = off)"
     )
     rate_filter_fade_in_s: float = Field(
-        60.0, ge=0, le=600, description="after AUTO is engaged the rate filter's time constant grows from 0 "
+        60.0, ge=0, le=600, description="after AUTO is engaged (and after a reload while engaged) the rate "
+        "filter's time constant grows from 0 "
         "to its value over this time, s (0: filtered at once): the engage transient is answered without the "
         "filter's lag"
     )

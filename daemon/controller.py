@@ -160,11 +160,20 @@ class SecondClassController(_RudderLaw):
     def step(self, inp: ControlInput, dt: float) -> RudderOrder:
         m_term, n_term, p_term = self._terms(inp, dt)
         if self.rate_filter > 0.0:
-            self._since_reset += dt
-            tau = self.rate_filter_now
-            # Exact step of τ·ẏ = x − y per term, so the telemetry terms still sum to the order
-            # (τ = 0 at the first tick of a fade-in: the law's own terms).
-            keep = math.exp(-dt / tau) if tau > 0.0 else 0.0
+            # Exact step of τ·ẏ = x − y per term, so the telemetry terms still sum to the order.
+            start = self._since_reset
+            since = start + dt
+            self._since_reset = since
+            fade_in, tau = self.rate_filter_fade_in, self.rate_filter
+            if start < fade_in:
+                # τ = τ_f·t/T grows with the time t since the engage: x − y shrinks as t^(−T/τ_f),
+                # so the first tick (from t = 0) passes the law's own terms; the rest of a tick
+                # that ends the fade-in decays with τ_f.
+                keep = (start / min(since, fade_in)) ** (fade_in / tau)
+                if since > fade_in:
+                    keep *= math.exp(-(since - fade_in) / tau)
+            else:
+                keep = math.exp(-dt / tau)
             fm, fn, fp = self._filtered
             m_term = m_term + keep * (fm - m_term)
             n_term = n_term + keep * (fn - n_term)

@@ -164,8 +164,9 @@ def filtered_stationary_cost(K: float, T: float, n1: float, gains: Gains, rate_f
 def rate_horizon_for(max_angle: float, max_rate: float, wave_frequency: float | None = None,
                      separation: float | None = None) -> float:
     """Bryson-style rate horizon (s): the time the gear needs for half rudder, and no shorter than
-    10/ω_wave, which keeps the rate path below the wave filter's band (bench scan: J is within a
-    few % of its minimum over τ = 2–80 s for the four hulls in sea states 4 and 6).
+    10/ω_wave (scaled by the separation below), which keeps the rate path below the wave filter's
+    band (bench scan: J is within a few % of its minimum over τ = 2–80 s for the four hulls in sea
+    states 4 and 6).
 
     With `separation` (ω_wave over the loop bandwidth of the 10/ω_wave design, passed when the rate
     filter takes the wave-frequency part out of the rate order, `design_for`) the wave term is
@@ -177,7 +178,11 @@ def rate_horizon_for(max_angle: float, max_rate: float, wave_frequency: float | 
     20 s). Linear scaling (tanker ≈ 28 s, frigate 5–6 s, Mariner 9–10 s) met 15 of 32 cells against
     13 with √(separation/15) (tanker SS2 travel 2.22 → 1.64 °/min, tanker lags 10.5 → 7.9, frigate
     wind 2.86 → 2.77 deg²; frigate SS6 travel 9.4 → 13.3, above pypilot's 11.4); the exponent 1.5
-    made the tanker's wind step worse (J 2.66 → 2.93)."""
+    made the tanker's wind step worse (J 2.66 → 2.93). Linear in the separation, the wave term is
+    (10/15)/ω_plain, ω_plain the 10/ω_wave design's bandwidth: the slower that design, the longer
+    the horizon. Nothing caps it: on an extreme hull (T 2000 s, K 1e-4) it reaches ~1700 s, which
+    only makes that loop a little slower (its bandwidth is set by the heading weight), and the
+    stability check runs on whatever is designed."""
     horizon = 0.5 * max_angle / max_rate
     if wave_frequency is not None and wave_frequency > 0.0:
         wave = WAVE_HORIZON / wave_frequency

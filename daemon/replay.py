@@ -78,10 +78,28 @@ class _StateCollector:
         pass
 
 
+# Keys added since recordings began, with the value that flies the law of the time before them:
+# a recording made without the key replays what it recorded, not the new default.
+LATER_KEYS: dict[tuple[str, str], Any] = {
+    ("control", "rate_filter_fade_in_s"): 0.0,   # the rate filter was in from the first tick
+}
+
+
+def recorded_config(config: dict[str, Any]) -> dict[str, Any]:
+    """A recorded config with the keys it predates set to their old behaviour (LATER_KEYS)."""
+    config = json.loads(json.dumps(config))
+    for (section, key), before in LATER_KEYS.items():
+        if isinstance(config.get(section), dict) and key not in config[section]:
+            log.info("the recording predates %s.%s: replaying with %r, the behaviour it was made with",
+                     section, key, before)
+            config[section][key] = before
+    return config
+
+
 def _setup_for(recording: Recording, other_config: Path | None) -> tuple[dict[str, Any], dict[str, Any]]:
     """The config and profile to replay with (validated), as plain data."""
     if other_config is None:
-        config = parse_config(recording.setup.config, "<recorded config>")
+        config = parse_config(recorded_config(recording.setup.config), "<recorded config>")
         profile = parse_vessel(recording.setup.vessel, "<recorded vessel profile>")
     else:
         config = load_config(other_config)

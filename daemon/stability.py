@@ -110,7 +110,8 @@ class HurwitzMargins:
 class UnstableGainsError(ValueError):
     """Raised when gains fail a stability condition; the daemon refuses to engage."""
 
-    def __init__(self, margins: HurwitzMargins, gains: Gains) -> None:
+    def __init__(self, margins: HurwitzMargins, gains: Gains, when: str = "") -> None:
+        """`when`: the circumstance the failing loop is flown in, if not always (appended)."""
         self.margins = margins
         self.gains = gains
         parts = [f"{c.name}: {c.expression} = {c.value:.6g}, must be > 0" for c in margins.failing]
@@ -119,7 +120,7 @@ class UnstableGainsError(ValueError):
             law += f" with a {margins.rate_filter:.6g} s rate filter"
         super().__init__(
             f"gains m={gains.m:.6g}, n={gains.n:.6g}, p={gains.p:.6g} are unstable for the "
-            f"{law} ({'; '.join(parts)})"
+            f"{law} ({'; '.join(parts)})" + (f", {when}" if when else "")
         )
 
 
@@ -278,7 +279,8 @@ def check_gains_or_raise(
         if fade_in and rate_filter > 0.0:
             unfiltered = second_class_margins(A, B, gains, lags, 0.0)
             if not unfiltered.stable:
-                raise UnstableGainsError(unfiltered, gains)
+                raise UnstableGainsError(unfiltered, gains, "the loop flown right after an engage while the rate "
+                                         "filter fades in (control.rate_filter_fade_in_s; 0 filters from the first tick)")
         margins = second_class_margins(A, B, gains, lags, rate_filter)
     elif control_class == "first":
         if rate_filter != 0.0:

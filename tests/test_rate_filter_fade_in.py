@@ -54,13 +54,29 @@ def test_the_first_order_after_an_engage_is_the_unfiltered_laws() -> None:
     for law in (faded, filtered, unfiltered):
         law.reset(0.0)
     first = [law.step(_inp(-0.01), DT).rate for law in (faded, filtered, unfiltered)]
-    assert first[0] == pytest.approx(first[2], rel=1e-9)
+    assert first[0] == first[2]
     assert first[1] < 0.1 * first[2]            # the full filter passes only 1 − e^(−dt/τ) of the step
     # A second into the fade the order is still close to the law's (τ = 2 s · 1/60 then).
     for _ in range(round(1.0 / DT)):
         rates = [law.step(_inp(-0.01), DT).rate for law in (faded, filtered, unfiltered)]
     assert rates[0] == pytest.approx(rates[2], rel=0.05)
     assert rates[1] < 0.5 * rates[2]
+
+
+def test_the_fade_in_is_stepped_exactly_for_its_growing_time_constant() -> None:
+    """τ = τ_f·t/T: after a step of the input at t₁ the lag decays as (t₁/t)^(T/τ_f), even when the
+    fade-in is short against τ_f (T = 1 s, τ_f = 2 s)."""
+    law = _law(fade_in=1.0, tau=2.0)
+    law.reset(0.0)
+    first = law.step(_inp(-0.01), DT).rate
+    assert first == pytest.approx(0.001, rel=1e-12)          # the law's own m·|α| at the first tick
+    for _ in range(round(0.5 / DT) - 1):
+        law.step(_inp(-0.01), DT)                            # t = 0.5 s: the order still 0.001
+    for _ in range(round(0.5 / DT)):
+        rate = law.step(_inp(-0.03), DT).rate                # the error triples at t₁ = 0.5 s
+    assert rate == pytest.approx(0.003 - 0.002 * 0.5 ** 0.5, rel=1e-9)   # t = 1.0 s, T/τ_f = 0.5
+    after = law.step(_inp(-0.03), DT).rate                   # then the full filter's exact step
+    assert 0.003 - after == pytest.approx((0.003 - rate) * math.exp(-DT / 2.0), rel=1e-9)
 
 
 def test_the_fade_in_comes_from_the_config_and_is_checked() -> None:
@@ -135,6 +151,87 @@ def test_the_start_up_check_refuses_a_fade_through_an_unstable_loop() -> None:
     assert second_class_margins(A, B, gains, lags, tau).stable
     assert not second_class_margins(A, B, gains, lags, 0.0).stable
     check_gains_or_raise(A, B, gains, lags, "second", tau)
-    with pytest.raises(UnstableGainsError) as refused:
+    with pytest.raises(UnstableGainsError, match="rate_filter_fade_in_s") as refused:
         check_gains_or_raise(A, B, gains, lags, "second", tau, fade_in=True)
     assert refused.value.margins.rate_filter == 0.0
+
+
+def test_a_recording_made_before_the_fade_in_replays_without_it() -> None:
+    from minorsky.daemon.replay import recorded_config
+
+    recorded = parse_config({"vessel": "mariner"}).model_dump(mode="json")
+    assert recorded["control"]["rate_filter_fade_in_s"] == 60.0
+    assert recorded_config(recorded) == recorded                  # a new recording: as recorded
+    del recorded["control"]["rate_filter_fade_in_s"]              # one made before the key existed
+    old = recorded_config(recorded)
+    assert parse_config(old).control.rate_filter_fade_in_s == 0.0
+    assert "rate_filter_fade_in_s" not in recorded["control"]     # the recording's own data is left alone
+
+
+def test_the_daemon_refuses_to_start_with_gains_unstable_while_the_filter_fades_in(tmp_path) -> None:
+    """runtime.build checks the unfiltered loop too; with the fade-in off the same config starts."""
+    from minorsky.daemon.runtime import build
+    from minorsky.daemon.stability import UnstableGainsError
+
+    # Explicit gains with a T3 lag: A − p·T3 < 0 (unstable unfiltered), stable behind the 2 s filter.
+    profile = load_vessel(CONFIG_DIR / "vessels" / "frigate.toml")
+    A, B = assemble.minorsky_form(profile)
+    from minorsky.daemon.stability import Lags
+    gains, tau = Gains(m=0.002, n=1.0, p=1.05 * A / 0.5), 2.0
+    lags = Lags(0.0, 0.0, 0.5)
+    assert second_class_margins(A, B, gains, lags, tau).stable and not second_class_margins(A, B, gains, lags, 0.0).stable
+    for fade_in, starts in ((60.0, False), (0.0, True)):
+        path = tmp_path / f"fade{fade_in:g}.toml"
+        path.write_text(f"""vessel = "{CONFIG_DIR / 'vessels' / 'frigate.toml'}"
+[control]
+rate_filter_s = {tau}
+rate_filter_fade_in_s = {fade_in}
+[control.gains]
+m = {gains.m}
+n = {gains.n}
+p = {gains.p}
+[lags]
+accel_s = 0.5
+[daemon]
+state_dir = "{tmp_path / 'state'}"
+""")
+        if starts:
+            build(path)
+        else:
+            with pytest.raises(UnstableGainsError, match="fades in"):
+                build(path)
+
+
+def test_the_gains_command_refuses_gains_unstable_while_the_filter_fades_in(tmp_path) -> None:
+    from minorsky.daemon.helm import CommandError
+    from minorsky.daemon.runtime import Daemon
+    from minorsky.daemon.stability import Lags
+    from test_daemon import RecordingNotifier
+
+    profile = load_vessel(CONFIG_DIR / "vessels" / "frigate.toml")
+    A, B = assemble.minorsky_form(profile)
+    lags = Lags(0.0, 0.0, 0.5)
+    stable, unfiltered_unstable = Gains(m=0.002, n=1.0, p=0.5 * A / 0.5), Gains(m=0.002, n=1.0, p=1.05 * A / 0.5)
+    assert all(second_class_margins(A, B, g, lags, 2.0).stable for g in (stable, unfiltered_unstable))
+    path = tmp_path / "minorsky.toml"
+    path.write_text(f"""vessel = "{CONFIG_DIR / 'vessels' / 'frigate.toml'}"
+[control]
+rate_filter_s = 2.0
+[control.gains]
+m = {stable.m}
+n = {stable.n}
+p = {stable.p}
+[lags]
+accel_s = 0.5
+[daemon]
+control_socket = "{tmp_path / 'ctl.sock'}"
+state_dir = "{tmp_path / 'state'}"
+""")
+    daemon = Daemon(path, notifier=RecordingNotifier())
+    status = daemon.command({"command": "status"})
+    assert status["gains"]["rate_filter_s"] == 2.0 and status["gains"]["rate_filter_now_s"] == 2.0  # not engaged yet
+    with pytest.raises(CommandError, match="fades in"):
+        daemon.command({"command": "gains", "p": unfiltered_unstable.p})
+    assert daemon.assembly.loop.controller.gains == stable
+    daemon.command({"command": "gains", "p": 0.9 * stable.p})      # stable at both ends: taken
+    assert daemon.assembly.loop.controller.gains.p == pytest.approx(0.9 * stable.p)
