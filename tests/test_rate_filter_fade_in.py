@@ -10,15 +10,21 @@ is stable for the shipped designs, and on the simulated Mariner that the engage 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import CONFIG_DIR
+from test_daemon import RecordingNotifier
 
 from minorsky.daemon import assemble
 from minorsky.daemon.config import ConfigError, load_vessel, parse_config
 from minorsky.daemon.controller import ControlInput, Gains, SecondClassController
+from minorsky.daemon.helm import CommandError
+from minorsky.daemon.replay import recorded_config
+from minorsky.daemon.runtime import Daemon, build
 from minorsky.daemon.simulation import SimRun, run
-from minorsky.daemon.stability import second_class_margins
+from minorsky.daemon.stability import Lags, UnstableGainsError, check_gains_or_raise, second_class_margins
 
 GAINS = Gains(m=0.1, n=0.0, p=0.0)
 DT = 0.05
@@ -124,10 +130,6 @@ def test_both_ends_of_the_fade_in_cover_every_time_constant_between() -> None:
     """What `check_gains_or_raise(fade_in=True)` relies on: stable without the filter and with τ_f
     means stable at every τ in between (the conditions are linear or concave in τ). Seeded random
     loops, with lags, on both signs of B (a course-unstable hull)."""
-    import numpy as np
-
-    from minorsky.daemon.stability import Lags
-
     rng = np.random.default_rng(7)
     checked = 0
     for _ in range(4000):
@@ -145,8 +147,6 @@ def test_both_ends_of_the_fade_in_cover_every_time_constant_between() -> None:
 
 def test_the_start_up_check_refuses_a_fade_through_an_unstable_loop() -> None:
     """With T3 the unfiltered loop can fail where the filtered one holds (A − p·T3 < 0 < A − p·T3 + τ·B)."""
-    from minorsky.daemon.stability import Lags, UnstableGainsError, check_gains_or_raise
-
     A, B, gains, lags, tau = 10.0, 5.0, Gains(m=0.01, n=3.0, p=8.0), Lags(0.0, 0.0, 1.5), 2.0
     assert second_class_margins(A, B, gains, lags, tau).stable
     assert not second_class_margins(A, B, gains, lags, 0.0).stable
@@ -157,8 +157,6 @@ def test_the_start_up_check_refuses_a_fade_through_an_unstable_loop() -> None:
 
 
 def test_a_recording_made_before_the_fade_in_replays_without_it() -> None:
-    from minorsky.daemon.replay import recorded_config
-
     recorded = parse_config({"vessel": "mariner"}).model_dump(mode="json")
     assert recorded["control"]["rate_filter_fade_in_s"] == 60.0
     assert recorded_config(recorded) == recorded                  # a new recording: as recorded
@@ -168,66 +166,50 @@ def test_a_recording_made_before_the_fade_in_replays_without_it() -> None:
     assert "rate_filter_fade_in_s" not in recorded["control"]     # the recording's own data is left alone
 
 
-def test_the_daemon_refuses_to_start_with_gains_unstable_while_the_filter_fades_in(tmp_path) -> None:
-    """runtime.build checks the unfiltered loop too; with the fade-in off the same config starts."""
-    from minorsky.daemon.runtime import build
-    from minorsky.daemon.stability import UnstableGainsError
+FRIGATE = CONFIG_DIR / "vessels" / "frigate.toml"
+T3_LAG = Lags(0.0, 0.0, 0.5)
 
-    # Explicit gains with a T3 lag: A − p·T3 < 0 (unstable unfiltered), stable behind the 2 s filter.
-    profile = load_vessel(CONFIG_DIR / "vessels" / "frigate.toml")
-    A, B = assemble.minorsky_form(profile)
-    from minorsky.daemon.stability import Lags
-    gains, tau = Gains(m=0.002, n=1.0, p=1.05 * A / 0.5), 2.0
-    lags = Lags(0.0, 0.0, 0.5)
-    assert second_class_margins(A, B, gains, lags, tau).stable and not second_class_margins(A, B, gains, lags, 0.0).stable
-    for fade_in, starts in ((60.0, False), (0.0, True)):
-        path = tmp_path / f"fade{fade_in:g}.toml"
-        path.write_text(f"""vessel = "{CONFIG_DIR / 'vessels' / 'frigate.toml'}"
+
+def _frigate_with_t3(directory: Path, gains: Gains, fade_in: float) -> Path:
+    """A frigate config with explicit gains, a 2 s rate filter and T3 = 0.5 s (written to `directory`)."""
+    path = directory / f"frigate-fade{fade_in:g}.toml"
+    path.write_text(f"""vessel = "{FRIGATE}"
 [control]
-rate_filter_s = {tau}
+rate_filter_s = 2.0
 rate_filter_fade_in_s = {fade_in}
 [control.gains]
 m = {gains.m}
 n = {gains.n}
 p = {gains.p}
 [lags]
-accel_s = 0.5
+accel_s = {T3_LAG.accel}
 [daemon]
-state_dir = "{tmp_path / 'state'}"
-""")
-        if starts:
-            build(path)
-        else:
-            with pytest.raises(UnstableGainsError, match="fades in"):
-                build(path)
+control_socket = "{directory / 'ctl.sock'}"
+state_dir = "{directory / 'state'}"
+""", encoding="utf-8")
+    return path
 
 
-def test_the_gains_command_refuses_gains_unstable_while_the_filter_fades_in(tmp_path) -> None:
-    from minorsky.daemon.helm import CommandError
-    from minorsky.daemon.runtime import Daemon
-    from minorsky.daemon.stability import Lags
-    from test_daemon import RecordingNotifier
+def _frigate_gains(p_over_limit: float) -> Gains:
+    """p as a multiple of A/T3, where the unfiltered loop's condition 0 (A − p·T3 > 0) fails."""
+    A, _ = assemble.minorsky_form(load_vessel(FRIGATE))
+    return Gains(m=0.002, n=1.0, p=p_over_limit * A / T3_LAG.accel)
 
-    profile = load_vessel(CONFIG_DIR / "vessels" / "frigate.toml")
-    A, B = assemble.minorsky_form(profile)
-    lags = Lags(0.0, 0.0, 0.5)
-    stable, unfiltered_unstable = Gains(m=0.002, n=1.0, p=0.5 * A / 0.5), Gains(m=0.002, n=1.0, p=1.05 * A / 0.5)
-    assert all(second_class_margins(A, B, g, lags, 2.0).stable for g in (stable, unfiltered_unstable))
-    path = tmp_path / "minorsky.toml"
-    path.write_text(f"""vessel = "{CONFIG_DIR / 'vessels' / 'frigate.toml'}"
-[control]
-rate_filter_s = 2.0
-[control.gains]
-m = {stable.m}
-n = {stable.n}
-p = {stable.p}
-[lags]
-accel_s = 0.5
-[daemon]
-control_socket = "{tmp_path / 'ctl.sock'}"
-state_dir = "{tmp_path / 'state'}"
-""")
-    daemon = Daemon(path, notifier=RecordingNotifier())
+
+def test_the_daemon_refuses_to_start_with_gains_unstable_while_the_filter_fades_in(tmp_path: Path) -> None:
+    """runtime.build checks the unfiltered loop too; with the fade-in off the same config starts."""
+    A, B = assemble.minorsky_form(load_vessel(FRIGATE))
+    gains = _frigate_gains(1.05)
+    assert second_class_margins(A, B, gains, T3_LAG, 2.0).stable
+    assert not second_class_margins(A, B, gains, T3_LAG, 0.0).stable
+    build(_frigate_with_t3(tmp_path, gains, fade_in=0.0))
+    with pytest.raises(UnstableGainsError, match="fades in"):
+        build(_frigate_with_t3(tmp_path, gains, fade_in=60.0))
+
+
+def test_the_gains_command_refuses_gains_unstable_while_the_filter_fades_in(tmp_path: Path) -> None:
+    stable, unfiltered_unstable = _frigate_gains(0.5), _frigate_gains(1.05)
+    daemon = Daemon(_frigate_with_t3(tmp_path, stable, fade_in=60.0), notifier=RecordingNotifier())
     status = daemon.command({"command": "status"})
     assert status["gains"]["rate_filter_s"] == 2.0 and status["gains"]["rate_filter_now_s"] == 2.0  # not engaged yet
     with pytest.raises(CommandError, match="fades in"):
