@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 
 from minorsky.daemon.config import Config, VesselProfile
@@ -22,7 +23,8 @@ from minorsky.daemon.gains import (
 )
 from minorsky.daemon.sources import CompassCorrection, ReadingMapper
 from minorsky.daemon.lqr import design_for
-from minorsky.daemon.stability import Lags, check_gains_or_raise, nomoto_to_minorsky
+from minorsky.daemon.sea_state import SeaStateSchedule
+from minorsky.daemon.stability import Lags, UnstableGainsError, check_gains_or_raise, nomoto_to_minorsky
 from minorsky.drivers.nmea0183.source import DEFAULT_MAPPING
 from minorsky.drivers.sim.params import (
     DisturbanceParams,
@@ -39,6 +41,8 @@ from minorsky.drivers.sim.params import (
 from minorsky.estimation import EstimatorSettings, HeadingEstimator, NomotoModel
 
 rad = math.radians
+
+log = logging.getLogger(__name__)
 
 
 def minorsky_form(profile: VesselProfile) -> tuple[float, float]:
@@ -84,15 +88,17 @@ def filter_horizon(config: Config) -> float:
     return 0.0 if config.control.rate_filter_s == 0.0 else config.control.rate_filter_horizon
 
 
-def lqr_design(config: Config, profile: VesselProfile) -> GainDesign:
-    """Second-class gains from the LQR of Koyama's cost (daemon/lqr.py), checked like any other."""
+def lqr_design(config: Config, profile: VesselProfile, horizon_factor: float = 1.0) -> GainDesign:
+    """Second-class gains from the LQR of Koyama's cost (daemon/lqr.py), checked like any other;
+    `horizon_factor` lengthens the rate horizon of a filtered design (the sea-state schedule's levels)."""
     hull, rudder = profile.vessel, profile.rudder
     # The plain LQR for the rate horizon, and a low-pass on its rate order that cuts rudder travel
     # (lqr.design_for: the filter's time constant from the wave frequency, none for a quick hull).
     design, filter_s = design_for(
         hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, max_angle=rad(rudder.max_deg), max_rate=rad(rudder.rate_deg_s),
         wave_frequency=config.estimator.wave_frequency_rad_s, wave_filter=config.estimator.wave_filter,
-        rudder_weight=config.control.rudder_weight, filter_horizon=filter_horizon(config))
+        rudder_weight=config.control.rudder_weight, filter_horizon=filter_horizon(config),
+        horizon_factor=horizon_factor)
     A, B = minorsky_form(profile)
     gains = design.minorsky_gains
     margins = check_gains_or_raise(A, B, gains, None, "second", rate_filter=filter_s)
@@ -138,6 +144,37 @@ def rate_filter(config: Config, profile: VesselProfile) -> float:
     return lqr_design(config, profile).rate_filter
 
 
+SEA_STATE_STEP = 0.25   # between the sea-state schedule's horizon factors
+
+
+def sea_state_schedule(config: Config, profile: VesselProfile, designed: Gains,
+                       filter_s: float) -> SeaStateSchedule | None:
+    """The second class's gain sets for heavier seas (daemon/sea_state.py), or None: off in the
+    config, gains by hand, the 'poles' design, or no rate filter (a quick hull, whose horizon is
+    not the filtered one). Each level is designed like the base one (with the rate-lag
+    compensation) and checked with the lags, the filter and its fade-in; a level that fails, and
+    the ones above it, are left out with a warning."""
+    c = config.control
+    if not c.sea_state_schedule or c.gains is not None or c.design != "lqr" or filter_s <= 0.0:
+        return None
+    if lqr_design(config, profile).rate_filter <= 0.0:
+        return None
+    A, B = minorsky_form(profile)
+    factors, sets = [1.0], [designed]
+    steps = int(math.floor((c.sea_state_max_factor - 1.0) / SEA_STATE_STEP + 1e-9))
+    for k in range(1, steps + 1):
+        factor = 1.0 + k * SEA_STATE_STEP
+        level = rate_lag_compensated(lqr_design(config, profile, factor).gains, config.lags.rate_s)
+        try:
+            check_gains_or_raise(A, B, level, lags(config), "second", filter_s, fade_in=c.rate_filter_fade_in_s > 0.0)
+        except UnstableGainsError as err:
+            log.warning("sea-state schedule: no rate horizon × %.2f or longer (%s)", factor, err)
+            break
+        factors.append(factor)
+        sets.append(level)
+    return SeaStateSchedule(rad(c.sea_state_reference_deg), tuple(factors), tuple(sets))
+
+
 def controller(config: Config, profile: VesselProfile, law: str) -> SecondClassController | FirstClassController:
     limits = {"max_angle": rad(profile.rudder.max_deg), "max_rate": rad(profile.rudder.rate_deg_s)}
     if law == "first":
@@ -145,8 +182,10 @@ def controller(config: Config, profile: VesselProfile, law: str) -> SecondClassC
     designed = gains(config, profile, law)
     if config.control.gains is None:  # a designed law undoes the configured rate lag T2 (explicit gains: as given)
         designed = rate_lag_compensated(designed, config.lags.rate_s)
-    return SecondClassController(designed, **limits, rate_filter=rate_filter(config, profile),
-                                 rate_filter_fade_in=config.control.rate_filter_fade_in_s)
+    filter_s = rate_filter(config, profile)
+    return SecondClassController(designed, **limits, rate_filter=filter_s,
+                                 rate_filter_fade_in=config.control.rate_filter_fade_in_s,
+                                 schedule=sea_state_schedule(config, profile, designed, filter_s))
 
 
 def course_reference(config: Config, profile: VesselProfile) -> CourseReference:

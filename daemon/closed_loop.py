@@ -142,6 +142,7 @@ class ClosedLoop:
             rudder_angle=self.rudder_angle,
             feedforward_rate=feedforward_rate,
             feedforward_angle=feedforward_angle,
+            wave_yaw_std=estimate.wave_yaw_std,
         )
         order = self.controller.step(control_input, dt)
         plant_order = order.rate if self.steering == "rate" else order.angle

@@ -100,6 +100,18 @@ class ControlSection(_Strict):
         "to its value over this time, s (0: filtered at once): the engage transient is answered without the "
         "filter's lag"
     )
+    sea_state_schedule: bool = Field(
+        True, description="'lqr' design with a rate filter: in a heavier sea (the wave yaw the estimator learns) "
+        "fly the gains of a longer rate horizon, for a quieter rudder"
+    )
+    sea_state_reference_deg: float = Field(
+        2.0, gt=0, le=20, description="with sea_state_schedule: the wave model's RMS yaw (wave_yaw_margin × the "
+        "measured) up to which the designed gains fly; above it the horizon grows as √(σ_w/this)"
+    )
+    sea_state_max_factor: float = Field(
+        2.0, ge=1, le=4, description="with sea_state_schedule: the longest rate horizon, as a multiple of the "
+        "designed one (levels every 0.25)"
+    )
     rate_hz: float = Field(20.0, ge=10, le=50, description="control tick rate, Hz")
     bandwidth_rad_s: float | None = Field(
         None, gt=0, le=5, description="'poles' design: closed-loop natural frequency, rad/s (None: from the vessel)"

@@ -19,10 +19,15 @@ The hot path is plain float arithmetic on slots dataclasses (a step is a few µs
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
+from minorsky.daemon.sea_state import SeaStateSchedule
+
 __all__ = ["Gains", "ControlInput", "RudderOrder", "SecondClassController", "FirstClassController"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +56,7 @@ class ControlInput:
     rudder_angle: float | None = None
     feedforward_rate: float = 0.0   # rad/s, added to the second-class rate order
     feedforward_angle: float = 0.0  # rad, added to the first-class angle order
+    wave_yaw_std: float | None = None  # rad, the wave model's σ_w (the sea-state schedule's input)
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,12 +135,19 @@ class SecondClassController(_RudderLaw):
     it, so a slow or stalled gear does not let the order drift away from the real rudder.
     """
 
-    __slots__ = ("rate_filter", "rate_filter_fade_in", "_filtered", "_since_reset")
+    __slots__ = ("rate_filter", "rate_filter_fade_in", "schedule", "sea_level", "_filtered", "_since_reset",
+                 "_scheduled_for")
 
     def __init__(self, gains: Gains, max_angle: float, max_rate: float,
                  tracking_band: float | None = None, rate_filter: float = 0.0,
-                 rate_filter_fade_in: float = 0.0) -> None:
+                 rate_filter_fade_in: float = 0.0, schedule: SeaStateSchedule | None = None) -> None:
         super().__init__(gains, max_angle, max_rate, tracking_band)
+        if schedule is not None and schedule.gains[0] != gains:
+            raise ValueError(f"a sea-state schedule starts from the controller's gains, got {schedule.gains[0]} "
+                             f"and {gains}")
+        self.schedule = schedule    # None: the gains stay as they are (set by hand, or no schedule)
+        self.sea_level = 0          # index into schedule.factors
+        self._scheduled_for: float | None = None
         if not (rate_filter >= 0.0 and math.isfinite(rate_filter)):
             raise ValueError(f"rate_filter must be a finite number >= 0 s, got {rate_filter!r}")
         if not (rate_filter_fade_in >= 0.0 and math.isfinite(rate_filter_fade_in)):
@@ -157,7 +170,25 @@ class SecondClassController(_RudderLaw):
             return self.rate_filter * self._since_reset / fade_in
         return self.rate_filter
 
+    @property
+    def horizon_factor(self) -> float:
+        """The sea-state schedule's rate-horizon factor in use (1.0: the design's, or no schedule)."""
+        return 1.0 if self.schedule is None else self.schedule.factors[self.sea_level]
+
+    def _follow_the_sea(self, wave_yaw_std: float) -> None:
+        schedule = self.schedule
+        self._scheduled_for = wave_yaw_std   # σ_w changes only at the wave model's retunes
+        level = schedule.level_for(wave_yaw_std, self.sea_level)
+        if level != self.sea_level:
+            log.info("sea-state schedule: σ_w %.2f° → rate horizon × %.2f (gains %s)", math.degrees(wave_yaw_std),
+                     schedule.factors[level], schedule.gains[level])
+            self.sea_level = level
+            self.gains = schedule.gains[level]
+
     def step(self, inp: ControlInput, dt: float) -> RudderOrder:
+        sigma = inp.wave_yaw_std
+        if self.schedule is not None and sigma is not None and sigma != self._scheduled_for:
+            self._follow_the_sea(sigma)
         m_term, n_term, p_term = self._terms(inp, dt)
         if self.rate_filter > 0.0:
             # Exact step of τ·ẏ = x − y per term, so the telemetry terms still sum to the order.

@@ -130,6 +130,9 @@ def set_gains(daemon: Daemon, request: dict[str, Any]) -> dict[str, Any]:
     except (ValueError, UnstableGainsError) as err:
         raise CommandError(f"gains refused: {err}") from None
     loop.controller.gains = gains
+    if getattr(loop.controller, "schedule", None) is not None:
+        loop.controller.schedule = None   # gains by hand hold: the sea-state schedule stops until a restart or reload
+        log.info("gains set by command: the sea-state schedule is off until a restart or reload")
     log.info("gains set to m=%g n=%g p=%g", gains.m, gains.n, gains.p)
     return status(daemon)
 
@@ -165,7 +168,9 @@ def status(daemon: Daemon) -> dict[str, Any]:
         "gains": {"law": daemon.assembly.config.control.law, "m": loop.controller.gains.m,
                   "n": loop.controller.gains.n, "p": loop.controller.gains.p,
                   "rate_filter_s": getattr(loop.controller, "rate_filter", 0.0),
-                  "rate_filter_now_s": getattr(loop.controller, "rate_filter_now", 0.0)},
+                  "rate_filter_now_s": getattr(loop.controller, "rate_filter_now", 0.0),
+                  "horizon_factor": getattr(loop.controller, "horizon_factor", 1.0),
+                  "sea_state_schedule": getattr(loop.controller, "schedule", None) is not None},
     }
 
 def status_line(daemon: Daemon) -> str:

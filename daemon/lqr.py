@@ -210,7 +210,7 @@ def rate_filter_for(wave_frequency: float | None, loop_bandwidth: float,
 
 def design_for(K: float, T: float, n1: float, *, max_angle: float, max_rate: float,
                wave_frequency: float | None, wave_filter: bool = True, rudder_weight: float = KOYAMA_RUDDER_WEIGHT,
-               filter_horizon: float = RATE_FILTER_HORIZON) -> tuple[LqgDesign, float]:
+               filter_horizon: float = RATE_FILTER_HORIZON, horizon_factor: float = 1.0) -> tuple[LqgDesign, float]:
     """The plain LQR on the design model and the rate filter that goes with it: (design, τ_f s).
 
     `wave_frequency` sets the horizon; `wave_filter` False (the estimator has none) leaves the
@@ -219,14 +219,19 @@ def design_for(K: float, T: float, n1: float, *, max_angle: float, max_rate: flo
     rudder-acceleration weight σ, `koyama_lqr(acceleration_weight=…)`) was measured and not
     adopted: it re-optimises the gains for σ·u̇², which is not in J, and made them sluggish (bench,
     3 seeds, engaged after 30 s: frigate SS4 J 0.079 at 7.5 °/min against 0.069 at 6.0 °/min
-    here; Mariner SS4 0.073/6.8 against 0.071/5.5)."""
+    here; Mariner SS4 0.073/6.8 against 0.071/5.5).
+
+    `horizon_factor` (≥ 1) lengthens a filtered design's horizon for a heavier sea (daemon/sea_state.py);
+    a design without the filter keeps its own."""
+    if not (math.isfinite(horizon_factor) and horizon_factor >= 1.0):
+        raise ValueError(f"horizon_factor must be >= 1, got {horizon_factor!r}")
     plain = koyama_lqr(K, T, n1, rate_weight=rudder_weight * rate_horizon_for(max_angle, max_rate, wave_frequency)**2,
                        rudder_weight=rudder_weight)
     # Without the estimator's wave filter there is no wave band to keep out of the rate order.
     rate_filter = rate_filter_for(wave_frequency if wave_filter else None, plain.bandwidth, filter_horizon)
     if rate_filter > 0.0:
         separation = wave_frequency / plain.bandwidth
-        horizon = rate_horizon_for(max_angle, max_rate, wave_frequency, separation=separation)
+        horizon = horizon_factor * rate_horizon_for(max_angle, max_rate, wave_frequency, separation=separation)
         scaled = koyama_lqr(K, T, n1, rate_weight=rudder_weight * horizon**2, rudder_weight=rudder_weight)
         # A shorter horizon makes the loop quicker: the waves must still stand clear of it, else no
         # filter and the 10/ω_wave design.

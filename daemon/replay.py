@@ -82,6 +82,7 @@ class _StateCollector:
 # a recording made without the key replays what it recorded, not the new default.
 LATER_KEYS: dict[tuple[str, str], Any] = {
     ("control", "rate_filter_fade_in_s"): 0.0,   # the rate filter was in from the first tick
+    ("control", "sea_state_schedule"): False,    # the designed gains flew in every sea
 }
 
 

@@ -193,6 +193,7 @@ class HeadingEstimator(KalmanKernel):
             rate_rate_var=rate_rate_var,
             disturbance_rudder=x.item(DIST),
             wave_rate=x.item(WAVE_RATE) if waves else None,
+            wave_yaw_std=(self.settings.wave_yaw_std if self._waves is None else self._waves.yaw_std) if waves else None,
         )
 
     def discrete_step(self, dt: float) -> DiscreteStep:

@@ -31,3 +31,4 @@ class HeadingEstimate:
     rate_rate_var: float
     disturbance_rudder: float = 0.0  # δ̂_d, rad of equivalent rudder (d = K·δ_d)
     wave_rate: float | None = None   # ψ̂̇_w, rad/s
+    wave_yaw_std: float | None = None  # σ_w of the wave model in use (learned or configured), rad
