@@ -113,6 +113,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     for title, margins in tables:
         console.print(_margins_table(title, margins))
         failed |= not margins.stable
+    schedule = getattr(assemble.controller(config, profile, law), "schedule", None)
+    if schedule is not None and not failed:
+        console.print(f"Sea-state schedule: above a wave-model RMS yaw of "
+                      f"{math.degrees(schedule.reference):g}°, rate horizon × "
+                      + ", ".join(f"{f:g}" for f in schedule.factors[1:])
+                      + " (each gain set checked with the lags, the filter and its fade-in)")
     if failed:
         console.print("[red]Unstable: the autopilot refuses to engage with these gains.[/red]")
         return EXIT_FAILED
