@@ -164,8 +164,13 @@ def sea_state_schedule(config: Config, profile: VesselProfile, designed: Gains,
     steps = int(math.floor((c.sea_state_max_factor - 1.0) / SEA_STATE_STEP + 1e-9))
     for k in range(1, steps + 1):
         factor = 1.0 + k * SEA_STATE_STEP
-        level = rate_lag_compensated(lqr_design(config, profile, factor).gains, config.lags.rate_s)
         try:
+            design = lqr_design(config, profile, factor)
+            if design.rate_filter != filter_s:  # designed for another filter than the one flown: not this level
+                log.warning("sea-state schedule: no rate horizon × %.2f or longer (designed for a %.3g s filter, "
+                            "%.3g s flies)", factor, design.rate_filter, filter_s)
+                break
+            level = rate_lag_compensated(design.gains, config.lags.rate_s)
             check_gains_or_raise(A, B, level, lags(config), "second", filter_s, fade_in=c.rate_filter_fade_in_s > 0.0)
         except UnstableGainsError as err:
             log.warning("sea-state schedule: no rate horizon × %.2f or longer (%s)", factor, err)

@@ -81,7 +81,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     console = Console()
     law = args.controller or config.control.law
     A, B = assemble.minorsky_form(profile)
-    gains = assemble.controller(config, profile, law).gains   # what is flown: designed gains carry p += n·T2
+    flown = assemble.controller(config, profile, law)
+    gains = flown.gains   # what is flown: designed gains carry p += n·T2
     lags = assemble.lags(config)
     console.print(f"[bold]{path}[/bold]: valid. Vessel: {profile.vessel.name} "
                   f"(A = T/K = {A:.4g} s², B = n1/K = {B:.4g} s); {law} class.")
@@ -113,12 +114,15 @@ def cmd_check(args: argparse.Namespace) -> int:
     for title, margins in tables:
         console.print(_margins_table(title, margins))
         failed |= not margins.stable
-    schedule = getattr(assemble.controller(config, profile, law), "schedule", None)
+    schedule = getattr(flown, "schedule", None)
     if schedule is not None and not failed:
-        console.print(f"Sea-state schedule: above a wave-model RMS yaw of "
-                      f"{math.degrees(schedule.reference):g}°, rate horizon × "
-                      + ", ".join(f"{f:g}" for f in schedule.factors[1:])
-                      + " (each gain set checked with the lags, the filter and its fade-in)")
+        wanted = int(math.floor((config.control.sea_state_max_factor - 1.0) / assemble.SEA_STATE_STEP + 1e-9))
+        levels = ", ".join(f"{f:g}" for f in schedule.factors[1:]) or "none"
+        console.print(f"Sea-state schedule: above a wave-model RMS yaw of {math.degrees(schedule.reference):g}°, "
+                      f"rate horizon × {levels} (each gain set checked with the lags, the filter and its fade-in)")
+        if len(schedule.factors) - 1 < wanted:
+            console.print(f"[yellow]Sea-state schedule: {wanted - len(schedule.factors) + 1} longer horizon(s) up to "
+                          f"× {config.control.sea_state_max_factor:g} left out: they fail a stability condition.[/yellow]")
     if failed:
         console.print("[red]Unstable: the autopilot refuses to engage with these gains.[/red]")
         return EXIT_FAILED

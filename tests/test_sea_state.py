@@ -19,6 +19,7 @@ from test_daemon import RecordingNotifier
 from minorsky.daemon import assemble
 from minorsky.daemon.config import ConfigError, load_vessel, parse_config
 from minorsky.daemon.controller import ControlInput, Gains, SecondClassController
+from minorsky.daemon.gains import rate_lag_compensated
 from minorsky.daemon.helm import CommandError
 from minorsky.daemon.runtime import Daemon
 from minorsky.daemon.sea_state import HYSTERESIS, SeaStateSchedule
@@ -71,6 +72,8 @@ def test_each_hull_gets_slower_checked_levels(vessel: str) -> None:
     schedule = law.schedule
     assert schedule is not None and schedule.factors == (1.0, 1.25, 1.5, 1.75, 2.0)
     assert schedule.gains[0] == law.gains and law.horizon_factor == 1.0
+    for factor, gains in zip(schedule.factors, schedule.gains):   # each the design for its horizon, T2-compensated
+        assert gains == rate_lag_compensated(assemble.lqr_design(config, profile, factor).gains, 0.5)
     A, B = assemble.minorsky_form(profile)
     for slower, quicker in zip(schedule.gains[1:], schedule.gains[:-1]):
         assert slower.m < quicker.m                    # a longer horizon: a softer law
@@ -170,3 +173,25 @@ def test_a_recording_made_before_the_schedule_replays_without_it() -> None:
     recorded = parse_config({"vessel": "mariner"}).model_dump(mode="json")
     del recorded["control"]["sea_state_schedule"]
     assert parse_config(recorded_config(recorded)).control.sea_state_schedule is False
+
+
+def test_a_level_that_fails_a_stability_condition_is_left_out_with_the_ones_above(monkeypatch, caplog) -> None:
+    """Softer levels are, if anything, more stable than the design, so the failure is made: the
+    check refuses the third level, and the schedule keeps the two below it, with a warning."""
+    from minorsky.daemon.stability import UnstableGainsError, check_gains_or_raise
+
+    profile = load_vessel(CONFIG_DIR / "vessels" / "mariner.toml")
+    config = parse_config({"vessel": "mariner"})
+    refused = assemble.lqr_design(config, profile, 1.5).gains
+
+    def strict(A, B, gains, *args, **kwargs):
+        margins = check_gains_or_raise(A, B, gains, *args, **kwargs)
+        if gains == refused:
+            raise UnstableGainsError(margins, gains)
+        return margins
+
+    monkeypatch.setattr(assemble, "check_gains_or_raise", strict)
+    with caplog.at_level("WARNING", logger="minorsky.daemon.assemble"):
+        law = assemble.controller(config, profile, "second")
+    assert law.schedule.factors == (1.0, 1.25)
+    assert "no rate horizon × 1.50 or longer" in caplog.text
