@@ -10,7 +10,8 @@ Both laws oppose α: a head to starboard gets port rudder.
   travel; the feedforward is not filtered (a turn stays on the model). After an engage the
   filter fades in (`rate_filter_fade_in`, s: its time constant grows from 0): the engage
   transient (stopping the swing the ship had when AUTO took over) is signal, not noise, and the
-  filter's lag there costs more than it saves.
+  filter's lag there costs more than it saves. With a sea-state schedule (daemon/sea_state.py)
+  the gains follow the wave model's σ_w in the input, between gain sets checked at assembly.
 - First class: rudder angle order δ = −(m·α + n·α' + p·α'') + feedforward_angle.
   Gains: m dimensionless, n s, p s². Leaves α₁ = D/m under a steady disturbance D.
 
