@@ -163,16 +163,23 @@ class _Stalled(io.FileIO):
     """A file whose writes hang until released, like a stuck disk."""
 
     gate = threading.Event()
+    entered = threading.Event()   # a write is hanging
 
     def write(self, data) -> int:  # type: ignore[override]
+        self.entered.set()
         self.gate.wait(10)
         return super().write(data)
 
 
 def test_record_on_full_queue_does_not_block(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     _Stalled.gate.clear()
+    _Stalled.entered.clear()
     monkeypatch.setattr(recorder_mod, "_open_stream", lambda path: _Stalled(path, "xb"))
     rec = FlightRecorder(tmp_path, queue_size=10, flush_interval_s=0.01)
+    # Until the writer hangs on the disk it drains the queue into its buffer as fast as records
+    # come (how many depends on the machine's timing): wait for the hang, then flood.
+    rec.record("state", -0.1, {"i": -1})
+    assert _Stalled.entered.wait(5), "the writer never wrote"
 
     def tick() -> None:
         for i in range(1000):
@@ -185,7 +192,10 @@ def test_record_on_full_queue_does_not_block(tmp_path: Path, monkeypatch: pytest
     _Stalled.gate.set()
     rec.close()
     assert not blocked
-    assert rec.stats.dropped >= 1000 - 10 - 1 and rec.stats.recorded + rec.stats.dropped == 1000
+    # The hung writer takes nothing more: of the 1000, the queue's 10 go in (9 if the first record
+    # still waits in it), the others are dropped and counted.
+    assert rec.stats.recorded + rec.stats.dropped == 1 + 1000
+    assert 1000 - 10 <= rec.stats.dropped <= 1000 - 9
 
 
 def test_unserialisable_payload_is_rejected_not_raised(tmp_path: Path) -> None:
