@@ -35,6 +35,12 @@ class EstimatorSettings:
     Measurement noise is a standard deviation per reading (a Reading's own `std` wins).
     Process noises are power spectral densities of the continuous white noise driving a
     state's derivative (unit: the state's unit² per second); they are discretised exactly.
+
+    These defaults make a plain filter for a library user. The daemon does not use them: it
+    builds its settings from the config's `[estimator]` section (daemon/assemble.estimator),
+    whose defaults differ on purpose — the disturbance walk scaled with the hull's T, the
+    disturbance prior capped by the yaw acceleration it would give, σ_w learned with a margin of
+    2 and floored at `wave_yaw_deg`, a retrodiction window from the configured latency.
     """
 
     # Measurement noise, used when Reading.std is None.
