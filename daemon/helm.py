@@ -18,6 +18,7 @@ from minorsky.daemon.track import RadioTrack
 from minorsky.estimation.angles import wrap_2pi
 
 if TYPE_CHECKING:
+    from minorsky.daemon.closed_loop import ClosedLoop
     from minorsky.daemon.runtime import Daemon
 
 
@@ -81,12 +82,19 @@ def carry_out(daemon: Daemon, request: dict[str, Any]) -> dict[str, Any]:
         if daemon.mode is not Mode.AUTO or loop.set_heading_value is None:
             raise CommandError("set heading needs AUTO mode (engage first)")
         value = _number(request, "degrees")
-        target = math.radians(value) if name == "heading" else loop.set_heading_value + math.radians(value)
         if name == "heading" and not 0.0 <= value < 360.0:
             raise CommandError(f"heading must be in [0, 360) degrees, not {value}")
         direction = request.get("direction")
         if direction not in (None, "shortest", "starboard", "port"):
             raise CommandError(f'"direction" must be "shortest", "starboard" or "port", not {direction!r}')
+        pending = loop._pending_heading  # a target commanded since the last tick, which the tick has not taken yet
+        if name == "heading":
+            target = math.radians(value)
+        else:
+            # From the latest commanded target, so that two quick adjustments add up.
+            target = (loop.set_heading_value if pending is None else pending[0]) + math.radians(value)
+            if direction is None and pending is not None:
+                direction = pending[1]  # an adjustment refines the pending course change; it keeps its way round
         loop.set_heading(wrap_2pi(target), direction)
         return status(daemon)
     if name == "follow_up":
@@ -143,6 +151,14 @@ def _manual(daemon: Daemon, mode: Mode) -> None:
     daemon.assembly.loop.standby()
 
 
+def commanded_heading(loop: ClosedLoop) -> float | None:
+    """The set heading as commanded: one given since the last tick, else the loop's (rad)."""
+    if loop.set_heading_value is None:
+        return None  # not engaged: a leftover pending target does not apply
+    pending = loop._pending_heading  # ClosedLoop takes it into set_heading_value on its next engaged tick
+    return loop.set_heading_value if pending is None else pending[0]
+
+
 def status(daemon: Daemon) -> dict[str, Any]:
     loop = daemon.assembly.loop
     estimate = loop.estimator.estimate()
@@ -151,7 +167,7 @@ def status(daemon: Daemon) -> dict[str, Any]:
     return {
         "mode": daemon.mode.value,
         "heading_deg": None if estimate is None else math.degrees(estimate.heading),
-        "set_heading_deg": None if loop.set_heading_value is None else math.degrees(loop.set_heading_value),
+        "set_heading_deg": None if (target := commanded_heading(loop)) is None else math.degrees(target),
         "reference_heading_deg": None if result is None or result.reference is None
         else math.degrees(result.reference.heading),
         "turning": bool(result is not None and result.reference is not None and result.reference.turning),

@@ -1,0 +1,148 @@
+"""Helm commands on a daemon stepped by hand on a fake clock (drivers never started).
+
+The simulated vessel is the plant; the commands go through the daemon's own queue and are served
+between ticks, as from the socket, Zenoh or MAVLink.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from minorsky.daemon.commands import PendingCommand
+from minorsky.daemon.helm import CommandError
+from minorsky.daemon.runtime import Daemon
+from minorsky.drivers.base import RawReading
+
+from conftest import CONFIG_DIR
+
+DT = 0.05
+
+
+def write_config(directory: Path) -> Path:
+    path = directory / "minorsky.toml"
+    path.write_text(f'''vessel = "{CONFIG_DIR / 'vessels' / 'mariner.toml'}"
+[control]
+rate_hz = 20.0
+[estimator]
+wave_frequency_rad_s = 0.95
+[sim]
+seed = 1
+sea_state = 1
+wind_rudder_deg = 0.0
+initial_heading_deg = 45.0
+[daemon]
+drivers = "sim"
+''', encoding="utf-8")
+    return path
+
+
+class RecordingGear:
+    """Takes the daemon's orders; the rig steps the vessel with them."""
+
+    def __init__(self, steering: str) -> None:
+        self.steering = steering
+        self.released = True
+        self.value: float | None = None
+
+    def order(self, value: float) -> None:
+        self.released, self.value = False, value
+
+    def hold(self) -> None:
+        self.value = None
+
+    def release(self) -> None:
+        self.released, self.value = True, None
+
+
+class Rig:
+    """A Daemon on a fake clock: each step moves the vessel, queues its readings and ticks."""
+
+    def __init__(self, config: Path) -> None:
+        self.t = 0.0
+        self.daemon = Daemon(config)
+        self.daemon.epoch = 1000.0
+        self.daemon.clock = lambda: self.daemon.epoch + self.t
+        self.vessel = self.daemon.drivers[0].vessel
+        self.gear = RecordingGear(self.vessel.steering)
+        self.daemon.gear = self.gear
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            order = self.gear.value
+            if order is None:
+                order = 0.0 if self.gear.steering == "rate" else self.vessel.truth().rudder
+            self.vessel.step(DT, order)
+            self.t = round(self.t + DT, 6)
+            for source, value in self.vessel.readings().items():
+                self.daemon.readings.put(RawReading(source, value, self.t))
+            self.daemon._serve_commands()
+            self.daemon.tick(self.t, DT)
+
+    def queue(self, **request: Any) -> PendingCommand:
+        pending = PendingCommand(request)
+        self.daemon.command_queue.put(pending)
+        return pending
+
+    def set_heading_deg(self) -> float:
+        return math.degrees(self.daemon.assembly.loop.set_heading_value)
+
+
+@pytest.fixture
+def engaged(tmp_path: Path) -> Rig:
+    rig = Rig(write_config(tmp_path))
+    rig.step(400)  # the sources are proven and the estimate has settled
+    assert rig.daemon.command({"command": "engage"})["mode"] == "auto"
+    rig.step(20)
+    return rig
+
+
+def _angle_deg(a: float, b: float) -> float:
+    return (a - b + 180.0) % 360.0 - 180.0
+
+
+def test_two_adjustments_in_one_batch_add_up(engaged: Rig) -> None:
+    before = engaged.set_heading_deg()
+    first, second = engaged.queue(command="adjust", degrees=10.0), engaged.queue(command="adjust", degrees=10.0)
+    engaged.step()
+    assert first.reply["ok"] and second.reply["ok"]
+    # Each reply reports the set heading that command made, not the one before it.
+    assert _angle_deg(first.reply["set_heading_deg"], before) == pytest.approx(10.0)
+    assert _angle_deg(second.reply["set_heading_deg"], before) == pytest.approx(20.0)
+    assert _angle_deg(engaged.set_heading_deg(), before) == pytest.approx(20.0)
+
+
+def test_an_adjustment_after_a_heading_in_the_same_batch_starts_from_it(engaged: Rig) -> None:
+    heading = engaged.queue(command="heading", degrees=90.0)
+    adjust = engaged.queue(command="adjust", degrees=5.0)
+    engaged.step()
+    assert heading.reply["set_heading_deg"] == pytest.approx(90.0)
+    assert adjust.reply["set_heading_deg"] == pytest.approx(95.0)
+    assert engaged.set_heading_deg() == pytest.approx(95.0)
+
+
+def test_an_adjustment_keeps_the_pending_way_round(engaged: Rig) -> None:
+    # From about 045°, 090° the long way (to port); the adjustment refines it, it does not
+    # turn the ship the short way instead.
+    engaged.queue(command="heading", degrees=90.0, direction="port")
+    engaged.queue(command="adjust", degrees=5.0)
+    engaged.step(40)
+    reference = engaged.daemon.last_result.reference
+    assert reference.turning and reference.rate < 0.0
+
+
+def test_status_between_command_and_tick_reports_the_commanded_heading(engaged: Rig) -> None:
+    engaged.daemon.command({"command": "heading", "degrees": 120.0})
+    assert engaged.daemon.status()["set_heading_deg"] == pytest.approx(120.0)
+    engaged.daemon.command({"command": "standby"})
+    assert engaged.daemon.status()["set_heading_deg"] is None  # the untaken target does not outlive AUTO
+
+
+def test_adjust_refused_outside_auto(tmp_path: Path) -> None:
+    rig = Rig(write_config(tmp_path))
+    rig.step(5)
+    with pytest.raises(CommandError, match="AUTO"):
+        rig.daemon.command({"command": "adjust", "degrees": 5.0})
