@@ -24,6 +24,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+MAX_ADJUST_DEG = 180.0  # one adjustment; a larger one has no clear way round
+
 
 class Mode(str, Enum):
     STANDBY = "standby"              # no orders; the gear released
@@ -84,6 +86,10 @@ def carry_out(daemon: Daemon, request: dict[str, Any]) -> dict[str, Any]:
         value = _number(request, "degrees")
         if name == "heading" and not 0.0 <= value < 360.0:
             raise CommandError(f"heading must be in [0, 360) degrees, not {value}")
+        if name == "adjust" and not -MAX_ADJUST_DEG <= value <= MAX_ADJUST_DEG:
+            # Beyond half a turn the way round is ambiguous: give a heading (and a direction) instead.
+            raise CommandError(f'"degrees" of an adjustment must be in [-{MAX_ADJUST_DEG:g}, {MAX_ADJUST_DEG:g}],'
+                               f' not {value}')
         direction = request.get("direction")
         if direction not in (None, "shortest", "starboard", "port"):
             raise CommandError(f'"direction" must be "shortest", "starboard" or "port", not {direction!r}')
@@ -204,6 +210,13 @@ def status_line(daemon: Daemon) -> str:
 
 def _number(request: dict[str, Any], key: str) -> float:
     value = request.get(key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CommandError(f'"{key}" must be a number, not {value!r}')
-    return float(value)
+    try:
+        number = float(value)
+    except OverflowError:
+        # JSON integers have no size limit; one beyond a float's range is no angle or gain.
+        raise CommandError(f'"{key}" must be a finite number, not an integer of {value.bit_length()} bits') from None
+    if not math.isfinite(number):
+        raise CommandError(f'"{key}" must be a finite number, not {value!r}')
+    return number

@@ -146,3 +146,38 @@ def test_adjust_refused_outside_auto(tmp_path: Path) -> None:
     rig.step(5)
     with pytest.raises(CommandError, match="AUTO"):
         rig.daemon.command({"command": "adjust", "degrees": 5.0})
+
+
+@pytest.mark.parametrize("degrees", [1e308, 200.0, -180.5, 10**400], ids=["1e308", "200", "-180.5", "400-digit"])
+def test_adjust_beyond_half_a_turn_is_refused_and_names_the_field(engaged: Rig, degrees: float) -> None:
+    before = engaged.set_heading_deg()
+    with pytest.raises(CommandError, match='"degrees"'):
+        engaged.daemon.command({"command": "adjust", "degrees": degrees})
+    engaged.step()
+    assert engaged.set_heading_deg() == pytest.approx(before)  # nothing half-applied
+
+
+@pytest.mark.parametrize("degrees", [180.0, -180.0])
+def test_adjust_of_exactly_half_a_turn_is_taken(engaged: Rig, degrees: float) -> None:
+    before = engaged.set_heading_deg()
+    reply = engaged.daemon.command({"command": "adjust", "degrees": degrees})
+    assert abs(_angle_deg(reply["set_heading_deg"], before)) == pytest.approx(180.0)
+
+
+@pytest.mark.parametrize("request_", [
+    {"command": "heading", "degrees": 10**400},
+    {"command": "follow_up", "rudder_degrees": -(10**400)},
+    {"command": "gains", "m": 10**400},
+    {"command": "track", "bearing_degrees": 10**400},
+], ids=["heading", "follow_up", "gains", "track"])
+def test_an_integer_beyond_a_float_is_refused_naming_its_field(engaged: Rig, request_: dict[str, Any]) -> None:
+    field = next(key for key in request_ if key != "command")
+    with pytest.raises(CommandError, match=f'"{field}" must be a finite number'):
+        engaged.daemon.command(request_)
+
+
+def test_a_huge_integer_through_the_queue_gets_a_reply_naming_the_field(engaged: Rig) -> None:
+    pending = engaged.queue(command="heading", degrees=10**400)
+    engaged.step()
+    assert pending.reply["ok"] is False
+    assert pending.reply["error"].startswith('"degrees" must be a finite number')
