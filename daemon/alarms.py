@@ -224,14 +224,25 @@ class AlarmMonitor:
     the order of `AlarmInputs.headings`)."""
 
     def __init__(self, limits: AlarmLimits | None = None, priorities: list[str] | None = None) -> None:
-        self.limits = limits if limits is not None else AlarmLimits()
+        self._limits = limits if limits is not None else AlarmLimits()
         self.priorities = list(priorities) if priorities is not None else None
         self._latches: dict[tuple[AlarmId, str | None], _Latch] = {}
-        self._steering = _SteeringCheck(self.limits)
+        self._steering = _SteeringCheck(self._limits)
         self._overruns: deque[tuple[float, float]] = deque()  # (tick time, duration)
         self._last_overrun_tick: float | None = None
         self._start: float | None = None
         self._reported: dict[tuple[AlarmId, str | None], _Check] = {}
+
+    @property
+    def limits(self) -> AlarmLimits:
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits: AlarmLimits) -> None:
+        """New limits (a reload) apply from the next evaluate, to every check; latched states and
+        the steering window carry on."""
+        self._limits = limits
+        self._steering.limits = limits  # the steering check reads its own copy
 
     def report(self, alarm: AlarmId, source: str | None, bad: bool, reason: str) -> None:
         """A condition a backend watches (CAN bus-off, a silent flight controller, the recorder):

@@ -294,3 +294,24 @@ def test_limits_are_validated():
     with pytest.raises(ValueError, match="off_heading_delay"):
         AlarmLimits(off_heading_delay=-1.0)
     assert AlarmId("no_heading") is AlarmId.NO_HEADING
+
+
+def _stuck_gear_raised_at(monitor: AlarmMonitor, until: float) -> float | None:
+    """A rate order of 2°/s that the rudder never follows; when the steering alarm is raised."""
+    for i in range(int(until * 10)):
+        t = i * 0.1
+        inputs = AlarmInputs(engaged=True, rudder_order_rate=2.0 * DEG, rudder_angle=0.0, rudder_time=t,
+                             max_angle=35.0 * DEG)
+        if any(e.alarm is AlarmId.STEERING_FAILURE and e.raised for e in monitor.evaluate(t, inputs)):
+            return t
+    return None
+
+
+def test_new_limits_apply_to_the_steering_check_too():
+    # A reload sets `limits` on the running monitor: the steering window must take it as well.
+    assert 5.0 <= _stuck_gear_raised_at(AlarmMonitor(AlarmLimits(steering_response_time=5.0)), 40.0) <= 7.0
+    monitor = AlarmMonitor(AlarmLimits(steering_response_time=5.0))
+    monitor.limits = AlarmLimits(steering_response_time=20.0)
+    raised_at = _stuck_gear_raised_at(monitor, 40.0)
+    assert raised_at is not None and 20.0 <= raised_at <= 22.0
+    assert monitor.limits.steering_response_time == 20.0
