@@ -408,8 +408,12 @@ class Daemon:
         readings = self._drain(now)
         selected = self.supervisor.select(now, loop.estimator.estimate())
         # Steer by one heading source, the highest-priority healthy one; the others are watched
-        # (heading monitor) but do not pull the estimate.
-        readings = [r for r in readings if r.measures is not Measures.HEADING or r.source == selected]
+        # (heading monitor) but do not pull the estimate. A rate gyro found unhealthy (stuck,
+        # silent, flagged invalid) stops feeding it too: the compass alone still gives α, α', α''.
+        rate_valid = self.supervisor.rate_valid()
+        readings = [r for r in readings
+                    if (r.measures is not Measures.HEADING or r.source == selected)
+                    and (r.measures is not Measures.RATE or rate_valid)]
         result = loop.tick_readings(now, dt, readings)
         self.last_result = result
         steering_modes.steer(self, now, result)

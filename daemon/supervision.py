@@ -17,6 +17,7 @@ from minorsky.daemon.closed_loop import TickResult
 from minorsky.daemon.config import Config, VesselProfile
 from minorsky.drivers.base import RawReading
 from minorsky.estimation import HeadingEstimate
+from minorsky.estimation.angles import wrap_pi
 from minorsky.estimation.health import SourceHealth, SourceSelector, SourceStatus, SourceSwitch
 from minorsky.estimation.readings import Measures, Reading
 
@@ -24,6 +25,17 @@ log = logging.getLogger(__name__)
 
 RATE_SOURCE = "rate_gyro"
 EVENT_HISTORY = 200
+
+# Cross-checks between the instruments, independent of the estimate (which a stuck source pulls
+# towards itself, so |r̂| or |ṙ̂| never shows the turn that would expose it): a heading that stays
+# bit-identical while the rate gyro's integral turns by more than HEADING_MOVED, or a rate gyro
+# that stays bit-identical while the compass turns away from what that rate gives by more than
+# the compass's noise allows, is frozen (after the source's frozen_time). BIAS_ALLOWANCE covers
+# the error of the estimated gyro bias over a long unchanged run.
+HEADING_MOVED = math.radians(1.0)
+RATE_CHECK_MIN = math.radians(2.0)
+RATE_CHECK_NOISE = 6.0                        # × the compass's noise (std)
+BIAS_ALLOWANCE = math.radians(0.005)          # rad/s, 18°/h
 
 
 def alarm_limits(config: Config) -> AlarmLimits:
@@ -63,23 +75,77 @@ class Supervisor:
         self.switches: deque[SourceSwitch] = deque(maxlen=EVENT_HISTORY)
         self.events: deque[AlarmEvent] = deque(maxlen=EVENT_HISTORY)
         self.rudder_time: float | None = None
+        # The cross-checks' state: the rate gyro's running integral (rad) and its latest reading,
+        # the integral when each heading source's present unchanged run began, and the steering
+        # compass's (name, heading) when the gyro's did.
+        self.rate_check = max(RATE_CHECK_MIN, RATE_CHECK_NOISE * math.radians(config.estimator.heading_noise_deg))
+        self._gyro_angle = 0.0
+        self._gyro_last: tuple[float, float] | None = None
+        # Each with the gyro bias estimated when the run began: the filter soon pulls its bias
+        # estimate towards whatever reconciles a stuck source with the other.
+        self._heading_run_gyro: dict[str, tuple[float, float]] = {}
+        self._rate_run: tuple[str, float, float] | None = None
+        self._bias = 0.0
 
     def observe(self, raw: RawReading, reading: Reading | None) -> None:
         health = self.health.get(raw.source)
         if health is not None:
             health.observe(raw.time, raw.value, raw.valid)
+            if raw.valid and math.isfinite(raw.value):
+                self._track_runs(raw, health)
         if reading is not None:
             if reading.measures is Measures.HEADING:
                 self.headings[reading.source] = reading.value
             elif reading.measures is Measures.RUDDER_ANGLE:
                 self.rudder_time = reading.time
 
+    def _track_runs(self, raw: RawReading, health: SourceHealth) -> None:
+        run_begins = health.unchanged_since == raw.time
+        if raw.source == RATE_SOURCE:
+            last = self._gyro_last
+            if last is not None and 0.0 < raw.time - last[0] <= health.timeout:
+                self._gyro_angle += last[1] * (raw.time - last[0])  # the value holds until the next one
+            self._gyro_last = (raw.time, raw.value)
+            if run_begins:
+                steering = self.selected
+                self._rate_run = (None if steering is None or steering not in self.headings
+                                  else (steering, self.headings[steering], self._bias))
+        elif run_begins:
+            self._heading_run_gyro[raw.source] = (self._gyro_angle, self._bias)
+
+    def _moving(self, name: str, now: float) -> bool:
+        """The source is healthy and its value changed within its frozen_time: fit to testify."""
+        health, status = self.health[name], self.statuses.get(name)
+        since = health.unchanged_since
+        return status is not None and status.healthy and since is not None and now - since < health.frozen_time
+
+    def _moved(self, now: float, estimate: HeadingEstimate | None) -> dict[str, bool]:
+        """Per source: the other instrument shows its quantity changed during its present unchanged run."""
+        moved: dict[str, bool] = {}
+        if self._moving(RATE_SOURCE, now):
+            for name in self.priorities:
+                since, start = self.health[name].unchanged_since, self._heading_run_gyro.get(name)
+                if since is not None and start is not None:
+                    elapsed = now - since
+                    turned = self._gyro_angle - start[0] - start[1] * elapsed
+                    moved[name] = abs(turned) > HEADING_MOVED + BIAS_ALLOWANCE * elapsed
+        since, run, last = self.health[RATE_SOURCE].unchanged_since, self._rate_run, self._gyro_last
+        if (since is not None and run is not None and last is not None and run[0] == self.selected
+                and run[0] in self.headings and self._moving(run[0], now)):
+            elapsed = now - since
+            turned = wrap_pi(self.headings[run[0]] - run[1])
+            moved[RATE_SOURCE] = abs(turned - (last[1] - run[2]) * elapsed) > self.rate_check + BIAS_ALLOWANCE * elapsed
+        if estimate is not None:
+            self._bias = estimate.gyro_bias
+        return moved
+
     def select(self, now: float, estimate: HeadingEstimate | None) -> str | None:
         """The heading source to steer by now (None: no valid heading)."""
         turn_rate = None if estimate is None else abs(estimate.rate)
         turn_accel = None if estimate is None else abs(estimate.rate_rate)
+        moved = self._moved(now, estimate)
         self.statuses = {
-            name: health.status(now, turn_accel if name == RATE_SOURCE else turn_rate)
+            name: health.status(now, turn_accel if name == RATE_SOURCE else turn_rate, moved.get(name, False))
             for name, health in self.health.items()
         }
         self.selected = self.selector.select(now, {n: self.statuses[n] for n in self.priorities})

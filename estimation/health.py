@@ -11,7 +11,11 @@ A source is unhealthy for one of four reasons, checked in this order:
   (rad/s²) for a rate gyro. A run is called frozen only when the expected change rate is at
   least `frozen_min_rate` *and* `expected_change_rate · frozen_time > resolution`: a steady
   ship's heading legitimately repeats to the last digit, and the noise on r̂ must not be taken
-  for a turn. Once a run is called frozen it stays frozen until the value changes (the ship
+  for a turn. That evidence comes from the estimate, which a stuck source pulls towards itself;
+  so the caller may also pass `moved` (the other instrument — the rate gyro's integral for a
+  heading, the compass for the rate gyro — shows the quantity changed beyond this source's
+  noise during its present unchanged run), which calls the run frozen once it is `frozen_time`
+  long. Once a run is called frozen it stays frozen until the value changes (the ship
   steadying up does not make a stuck compass good again);
 - "gated out repeatedly": the estimator rejected `max_consecutive_rejects` of its readings in a
   row. The default (20) is above the estimator's `reacquire_after` (10): a lone source that
@@ -156,7 +160,13 @@ class SourceHealth:
 
     # ------------------------------------------------------------------ verdict
 
-    def fault(self, time: float, expected_change_rate: float | None = None) -> tuple[str, float] | None:
+    @property
+    def unchanged_since(self) -> float | None:
+        """When the latest valid value began its present unchanged run (None: no valid value yet)."""
+        return self._value_since
+
+    def fault(self, time: float, expected_change_rate: float | None = None,
+              moved: bool = False) -> tuple[str, float] | None:
         """The present fault and when it began, without hysteresis; None if there is none."""
         if self._last_seen is None:
             return TIMEOUT, self._first_status if self._first_status is not None else time
@@ -164,16 +174,23 @@ class SourceHealth:
             return TIMEOUT, self._last_seen + self.timeout
         if self._invalid_since is not None:
             return INVALID_STATUS, self._invalid_since
-        if self._is_frozen(time, expected_change_rate):
+        if self._is_frozen(time, expected_change_rate, moved):
             return FROZEN_VALUE, time
         if self._gated_since is not None:
             return GATED_OUT, self._gated_since
         return None
 
-    def _is_frozen(self, time: float, expected_change_rate: float | None) -> bool:
+    def _is_frozen(self, time: float, expected_change_rate: float | None, moved: bool = False) -> bool:
         if self._frozen:
             return True
-        if self._value_since is None or expected_change_rate is None:
+        if self._value_since is None:
+            return False
+        if moved and time - self._value_since >= self.frozen_time:
+            log.warning("%s: value %.6g unchanged for %.1f s while the other instrument shows it changed",
+                        self.name, self._value, time - self._value_since)
+            self._frozen = True
+            return True
+        if expected_change_rate is None:
             return False
         rate = abs(expected_change_rate)
         if (time - self._value_since >= self.frozen_time and rate >= self.frozen_min_rate
@@ -183,13 +200,13 @@ class SourceHealth:
             self._frozen = True
         return self._frozen
 
-    def status(self, time: float, expected_change_rate: float | None = None) -> SourceStatus:
+    def status(self, time: float, expected_change_rate: float | None = None, moved: bool = False) -> SourceStatus:
         """Healthy or not at `time` (monotonic; call it every tick), with recovery hysteresis."""
         if self._first_status is None:
             self._first_status = time
             self._since = time
         previous, self._last_status = self._last_status, time
-        found = self.fault(time, expected_change_rate)
+        found = self.fault(time, expected_change_rate, moved)
         if (found is None and self._healthy and self._last_bad is not None and previous is not None
                 and self._last_bad > previous):
             found = self._bad_reason, self._last_bad  # a fault that came and went between two calls

@@ -1,0 +1,85 @@
+"""A stuck instrument is found by the other instrument, not by the estimate it pulls towards
+itself (daemon/supervision.py cross-checks), and a rate gyro found unhealthy stops feeding the
+estimator. Fake-clock daemon on the simulated Mariner (tests/fake_clock_rig.py)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from minorsky.estimation.health import FROZEN_VALUE, SourceHealth
+from minorsky.estimation.readings import Measures
+
+from fake_clock_rig import Rig, write_config
+
+
+def engaged_rig(tmp_path: Path, extra: str = "") -> Rig:
+    rig = Rig(write_config(tmp_path, extra=extra))
+    rig.step(20.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    rig.step(20.0)
+    return rig
+
+
+def test_a_stuck_rate_gyro_is_found_by_the_compass_and_left_out(tmp_path: Path) -> None:
+    rig = engaged_rig(tmp_path)
+    rig.filters.append(lambda source, value: 0.0 if source == "rate_gyro" else value)
+    rig.step(20.0)
+    assert "error" not in rig.command(command="heading", degrees=85.0)
+    found_at = None
+    for _ in range(120):
+        rig.step(1.0)
+        if found_at is None and not rig.status("rate_gyro").healthy:
+            found_at = rig.time
+    assert found_at is not None and found_at - 60.0 <= 40.0  # within 40 s of the order to turn
+    assert rig.status("rate_gyro").reason == FROZEN_VALUE
+    assert "rate_gyro_failure" in rig.daemon.supervisor.active()
+    fed = [reading.source for reading, _ in rig.daemon.last_result.updates]
+    assert "rate_gyro" not in fed  # found unhealthy: its readings no longer reach the estimator
+    # Steered on the compass alone, the ship makes the new course and holds it (before the fix
+    # it swung on past 250° with the rudder hard over).
+    assert abs(rig.true_heading_deg() - 85.0) < 2.0
+    assert abs(math.degrees(rig.vessel.truth().rudder)) < 10.0
+
+
+def test_a_frozen_compass_is_found_by_the_rate_gyro(tmp_path: Path) -> None:
+    # The only compass freezes on a steady course; then a weather-helm step turns the ship slowly
+    # (about 0.03°/s, well below the 0.2°/s the estimate-based check needs).
+    rig = engaged_rig(tmp_path, extra="wind_rudder_deg = 5.0\nwind_step_time_s = 60.0")
+    frozen: dict[str, float] = {}
+    rig.filters.append(lambda source, value: frozen.setdefault("v", value) if source == "gyrocompass" else value)
+    for _ in range(120):
+        rig.step(1.0)
+        if not rig.status("gyrocompass").healthy:
+            break
+    assert rig.status("gyrocompass").reason == FROZEN_VALUE
+    assert rig.time <= 160.0
+    rig.step(2.0)  # the source alarm follows the failover's verdict
+    assert {"heading_source_failure", "no_heading"} <= set(rig.daemon.supervisor.active())
+    # Found while the ship is still near its course, not after it has wandered off.
+    assert abs(rig.true_heading_deg() - 45.0) < 4.0
+
+
+def test_no_cross_check_fires_in_a_fault_free_seaway(tmp_path: Path) -> None:
+    rig = Rig(write_config(tmp_path, sea_state=4))
+    rig.step(20.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    for _ in range(30):
+        rig.step(10.0)
+        assert all(status.healthy for status in rig.daemon.supervisor.statuses.values())
+    assert rig.daemon.supervisor.active() == []
+
+
+def test_moved_calls_an_unchanged_run_frozen_only_after_frozen_time() -> None:
+    health = SourceHealth("compass", Measures.HEADING, frozen_time=10.0, recovery_time=0.0)
+    for k in range(100):
+        health.observe(0.1 * k, 1.0)  # bit-identical for 10 s
+        status = health.status(0.1 * k, expected_change_rate=0.0, moved=True)
+        assert status.healthy == (0.1 * k < 10.0 - 1e-9) or k == 0
+    health.observe(10.0, 1.0)
+    assert health.status(10.0, moved=True).reason == FROZEN_VALUE
+    # Without the other instrument's word (and a still estimate) the same run stays healthy.
+    other = SourceHealth("compass", Measures.HEADING, frozen_time=10.0, recovery_time=0.0)
+    for k in range(150):
+        other.observe(0.1 * k, 1.0)
+        assert other.status(0.1 * k, expected_change_rate=0.0).healthy or k == 0
