@@ -22,6 +22,47 @@ log = logging.getLogger(__name__)
 
 REPLY_TIMEOUT_S = 2.0
 MAX_REQUEST_BYTES = 4096
+CLAIMED_GRACE_S = 1.0  # a command the control thread took just as its sender's wait ran out
+NO_ANSWER = "the control loop did not answer in time"  # MAVLink's gcs.py maps this text to MAV_RESULT_FAILED
+ABANDONED_KEY = "abandoned_by_sender"  # set in a request whose sender stopped waiting before it ran
+
+
+class QueuedRequest(dict[str, Any]):
+    """A request on the command queue; whoever comes first wins: the control thread claims it to
+    carry it out, or its sender abandons it when the wait runs out. A sender told "no answer"
+    must never find the command carried out afterwards (an engage, a new heading, minutes late).
+    """
+
+    __slots__ = ("_lock", "_state")
+
+    def __init__(self, request: dict[str, Any]) -> None:
+        super().__init__(request)
+        self._lock = threading.Lock()
+        self._state = "queued"  # → "claimed" or "abandoned", once
+
+    def claim(self) -> bool:
+        """Control thread: True to carry it out; False if its sender gave up on it."""
+        with self._lock:
+            if self._state == "abandoned":
+                return False
+            self._state = "claimed"
+            return True
+
+    def abandon(self) -> bool:
+        """Sender: True if it will never be carried out; False if it is already being carried out."""
+        with self._lock:
+            if self._state == "claimed":
+                return False
+            self._state = "abandoned"
+            self[ABANDONED_KEY] = True  # so the flight recording (and its replay) refuse it too
+            return True
+
+
+def claim(request: dict[str, Any]) -> bool:
+    """Whether a request may be carried out now: not one abandoned by its sender (or recorded so)."""
+    if isinstance(request, QueuedRequest):
+        return request.claim()
+    return request.get(ABANDONED_KEY) is not True
 
 
 @dataclass(slots=True)
@@ -29,6 +70,18 @@ class PendingCommand:
     request: dict[str, Any]
     done: threading.Event = field(default_factory=threading.Event)
     reply: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.request, QueuedRequest):
+            self.request = QueuedRequest(self.request)
+
+    def claim(self) -> bool:
+        """Control thread, before carrying it out (helm.carry_out claims it too): False, skip it."""
+        return claim(self.request)
+
+    def abandon(self) -> bool:
+        assert isinstance(self.request, QueuedRequest)
+        return self.request.abandon()
 
     def answer(self, reply: dict[str, Any]) -> None:
         self.reply = reply
@@ -40,12 +93,19 @@ def submit(pending_queue: queue.SimpleQueue[PendingCommand], request: dict[str, 
     """Queue one command for the control thread and wait for its reply (from any other thread).
 
     Every command path (this socket, Zenoh, MAVLink) comes through here, so each command runs on
-    the control thread between ticks, whoever sent it.
+    the control thread between ticks, whoever sent it. One not begun within `timeout` is
+    abandoned: the control thread refuses it when it gets to it, so "no answer" means "not done".
     """
     pending = PendingCommand(request)
     pending_queue.put(pending)
     if not pending.done.wait(timeout):
-        return {"ok": False, "error": "the control loop did not answer in time"}
+        if pending.abandon():
+            log.warning("command %r: no reply within %g s; abandoned, it will not be carried out", request, timeout)
+            return {"ok": False, "error": f"{NO_ANSWER} ({timeout:g} s): the command was not carried out"}
+        # The control thread took it just now: its own reply is the truth, and it comes soon.
+        if not pending.done.wait(CLAIMED_GRACE_S):
+            log.warning("command %r: begun but no reply within %g s", request, timeout + CLAIMED_GRACE_S)
+            return {"ok": False, "error": f"{NO_ANSWER}: the command was begun, its outcome is unknown (ask for status)"}
     assert pending.reply is not None
     return pending.reply
 

@@ -11,7 +11,7 @@ import math
 from enum import Enum
 from typing import TYPE_CHECKING, Any
 
-from minorsky.daemon import assemble
+from minorsky.daemon import assemble, commands
 from minorsky.daemon.controller import Gains
 from minorsky.daemon.stability import UnstableGainsError, check_gains_or_raise
 from minorsky.daemon.track import RadioTrack
@@ -41,6 +41,9 @@ class CommandError(ValueError):
 
 def carry_out(daemon: Daemon, request: dict[str, Any]) -> dict[str, Any]:
     """Carry out one command (on the control thread); raises CommandError with the reason."""
+    if not commands.claim(request):
+        # Its sender was told "no answer" already: carrying it out now would surprise the helmsman.
+        raise CommandError("not carried out: its sender stopped waiting for the reply")
     name = request.get("command")
     now = daemon.clock() - daemon.epoch
     loop = daemon.assembly.loop
