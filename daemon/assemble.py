@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager
 
-from minorsky.daemon.config import Config, VesselProfile
+from minorsky.daemon.config import WAVE_YAW_MAX_DEG, Config, ConfigError, VesselProfile
 from minorsky.daemon.controller import FirstClassController, Gains, SecondClassController
 from minorsky.daemon.course_change import (
     CourseReference,
@@ -43,6 +45,20 @@ from minorsky.estimation import EstimatorSettings, HeadingEstimator, NomotoModel
 rad = math.radians
 
 log = logging.getLogger(__name__)
+
+
+@contextmanager
+def _attributed(path: str, key: str | None, what: str) -> Iterator[None]:
+    """Turn a numerical failure while building from a validated config (a Riccati equation with no
+    solution, a settings check) into the ConfigError the callers handle: `check`, `run` and a SIGHUP
+    reload then refuse the file with its name and key instead of dying with a traceback. A stability
+    failure stays an UnstableGainsError (it has its own exit code and message)."""
+    try:
+        yield
+    except UnstableGainsError:
+        raise
+    except (ValueError, ArithmeticError) as err:  # LinAlgError is a ValueError
+        raise ConfigError(path, key, f"{what} ({type(err).__name__}: {err})") from err
 
 
 def minorsky_form(profile: VesselProfile) -> tuple[float, float]:
@@ -106,31 +122,45 @@ def lqr_design(config: Config, profile: VesselProfile, horizon_factor: float = 1
                       tuple(complex(p) for p in design.poles), margins, filter_s)
 
 
+def _designing(config: Config, profile: VesselProfile) -> AbstractContextManager[None]:
+    """Attribute a failure of the gains to `[control.gains]` when they are given, else to the design
+    on this vessel (whose numbers are in its own file)."""
+    if config.control.gains is not None:
+        return _attributed(config.source, "control.gains", "the configured gains cannot be flown")
+    hull, rudder = profile.vessel, profile.rudder
+    return _attributed(config.source, "control.design",
+                       f"the '{config.control.design}' gain design has no solution for the vessel in {profile.source} "
+                       f"(nomoto_K = {hull.nomoto_K:g}, nomoto_T = {hull.nomoto_T:g}, "
+                       f"rudder rate_deg_s = {rudder.rate_deg_s:g}, max_deg = {rudder.max_deg:g})")
+
+
 def gain_design(config: Config, profile: VesselProfile, law: str) -> GainDesign:
     """The configured design on the Nomoto model (raises UnstableGainsError if it fails).
 
     The first class is always pole-placed: the LQR optimum is a rate law (the second class).
     """
-    if law == "second" and config.control.design == "lqr":
-        return lqr_design(config, profile)
-    hull, rudder = profile.vessel, profile.rudder
-    design = first_class_gains if law == "first" else second_class_gains
-    return design(
-        hull.nomoto_K,
-        hull.nomoto_T,
-        hull.norrbin_n1,
-        max_angle=rad(rudder.max_deg),
-        max_rate=rad(rudder.rate_deg_s),
-        omega=design_bandwidth(config, profile, law),
-        zeta=config.control.damping,
-    )
+    with _designing(config, profile):
+        if law == "second" and config.control.design == "lqr":
+            return lqr_design(config, profile)
+        hull, rudder = profile.vessel, profile.rudder
+        design = first_class_gains if law == "first" else second_class_gains
+        return design(
+            hull.nomoto_K,
+            hull.nomoto_T,
+            hull.norrbin_n1,
+            max_angle=rad(rudder.max_deg),
+            max_rate=rad(rudder.rate_deg_s),
+            omega=design_bandwidth(config, profile, law),
+            zeta=config.control.damping,
+        )
 
 
 def gains(config: Config, profile: VesselProfile, law: str) -> Gains:
     """Explicit gains from the config, else the pole-placement design."""
     if config.control.gains is not None:
         g = config.control.gains
-        return Gains(m=g.m, n=g.n, p=g.p)
+        with _designing(config, profile):
+            return Gains(m=g.m, n=g.n, p=g.p)
     return gain_design(config, profile, law).gains
 
 
@@ -141,7 +171,8 @@ def rate_filter(config: Config, profile: VesselProfile) -> float:
         return config.control.rate_filter_s
     if config.control.gains is not None or config.control.design != "lqr":
         return 0.0
-    return lqr_design(config, profile).rate_filter
+    with _designing(config, profile):
+        return lqr_design(config, profile).rate_filter
 
 
 SEA_STATE_STEP = 0.25   # between the sea-state schedule's horizon factors
@@ -182,30 +213,32 @@ def sea_state_schedule(config: Config, profile: VesselProfile, designed: Gains,
 
 def controller(config: Config, profile: VesselProfile, law: str) -> SecondClassController | FirstClassController:
     limits = {"max_angle": rad(profile.rudder.max_deg), "max_rate": rad(profile.rudder.rate_deg_s)}
-    if law == "first":
-        return FirstClassController(gains(config, profile, law), **limits)
-    designed = gains(config, profile, law)
-    if config.control.gains is None:  # a designed law undoes the configured rate lag T2 (explicit gains: as given)
-        designed = rate_lag_compensated(designed, config.lags.rate_s)
-    filter_s = rate_filter(config, profile)
-    return SecondClassController(designed, **limits, rate_filter=filter_s,
-                                 rate_filter_fade_in=config.control.rate_filter_fade_in_s,
-                                 schedule=sea_state_schedule(config, profile, designed, filter_s))
+    with _designing(config, profile):
+        if law == "first":
+            return FirstClassController(gains(config, profile, law), **limits)
+        designed = gains(config, profile, law)
+        if config.control.gains is None:  # a designed law undoes the configured rate lag T2 (explicit gains: as given)
+            designed = rate_lag_compensated(designed, config.lags.rate_s)
+        filter_s = rate_filter(config, profile)
+        return SecondClassController(designed, **limits, rate_filter=filter_s,
+                                     rate_filter_fade_in=config.control.rate_filter_fade_in_s,
+                                     schedule=sea_state_schedule(config, profile, designed, filter_s))
 
 
 def course_reference(config: Config, profile: VesselProfile) -> CourseReference:
     """Turn-rate, acceleration and jerk limits the Nomoto feedforward can meet with a third of
     the rudder, so a course change is steered by the model rather than by the error."""
     hull, rudder = profile.vessel, profile.rudder
-    vessel_rate, vessel_accel, vessel_jerk = turn_limits_for_vessel(
-        hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, rad(rudder.max_deg), rad(rudder.rate_deg_s))
-    if config.control.turn_radius_m is not None:
-        preset = turn_rate_for_radius(hull.speed_mps, config.control.turn_radius_m)
-    else:
-        preset = rad(config.control.turn_rate_deg_s)
-    turn_rate = min(preset, vessel_rate)
-    turn_accel = vessel_accel if config.control.turn_accel_deg_s2 is None else rad(config.control.turn_accel_deg_s2)
-    return CourseReference(max_turn_rate=turn_rate, max_turn_accel=turn_accel, max_turn_jerk=vessel_jerk)
+    with _attributed(config.source, "control", f"no course-change limits for the vessel in {profile.source}"):
+        vessel_rate, vessel_accel, vessel_jerk = turn_limits_for_vessel(
+            hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, rad(rudder.max_deg), rad(rudder.rate_deg_s))
+        if config.control.turn_radius_m is not None:
+            preset = turn_rate_for_radius(hull.speed_mps, config.control.turn_radius_m)
+        else:
+            preset = rad(config.control.turn_rate_deg_s)
+        turn_rate = min(preset, vessel_rate)
+        turn_accel = vessel_accel if config.control.turn_accel_deg_s2 is None else rad(config.control.turn_accel_deg_s2)
+        return CourseReference(max_turn_rate=turn_rate, max_turn_accel=turn_accel, max_turn_jerk=vessel_jerk)
 
 
 def feedforward(profile: VesselProfile):  # -> Feedforward
@@ -219,34 +252,35 @@ def feedforward(profile: VesselProfile):  # -> Feedforward
 
 def estimator(config: Config, profile: VesselProfile, initial_gyro_bias: float = 0.0) -> HeadingEstimator:
     """The Kalman filter; `initial_gyro_bias` is a learned bias from an earlier run (rad/s)."""
-    est = config.estimator
-    settings = EstimatorSettings(
-        heading_std=rad(est.heading_noise_deg),
-        rate_std=rad(est.rate_noise_deg_s),
-        rudder_std=rad(est.rudder_noise_deg),
-        yaw_accel_noise=est.yaw_accel_psd,
-        initial_rate_std=rad(est.initial_rate_std_deg_s),
-        initial_disturbance_std=rad(min(est.initial_disturbance_deg, est.initial_disturbance_yaw_accel_deg_s2
-                                        * profile.vessel.nomoto_T / profile.vessel.nomoto_K)),
-        # ∝ T: the Kalman scan in docs/steering-benchmark.md (J is lowest near 1e-5·T on all four hulls).
-        disturbance_noise=est.disturbance_psd_per_T * profile.vessel.nomoto_T,
-        gate=est.gate_chi2,
-        wave_filter=est.wave_filter,
-        wave_frequency=est.wave_frequency_rad_s,
-        wave_damping=est.wave_damping,
-        wave_yaw_std=rad(est.wave_yaw_start_deg if est.wave_yaw_tracking else est.wave_yaw_deg),
-        wave_adaptation=est.wave_tracking or est.wave_yaw_tracking,
-        wave_frequency_adaptation=est.wave_tracking,
-        wave_yaw_margin=est.wave_yaw_margin if est.wave_yaw_tracking else 1.0,
-        # Yaw tracking alone only raises σ_w above wave_yaw_deg: a wave model that is too wide costs
-        # the ships little, one that is too narrow lets the wave yaw into the rudder (see the docs).
-        **({"wave_yaw_std_limits": (rad(est.wave_yaw_deg), rad(20.0))}
-           if est.wave_yaw_tracking and not est.wave_tracking else {}),
-        initial_gyro_bias=initial_gyro_bias,
-        # Back-dated readings (known latency) must stay within the filter's retrodiction window.
-        max_reading_age=max(1.0, 2.0 * heading_latency(config) + 0.5),
-    )
-    return HeadingEstimator(nomoto_model(profile), settings)
+    with _attributed(config.source, "estimator", f"the estimator cannot be built for the vessel in {profile.source}"):
+        est = config.estimator
+        settings = EstimatorSettings(
+            heading_std=rad(est.heading_noise_deg),
+            rate_std=rad(est.rate_noise_deg_s),
+            rudder_std=rad(est.rudder_noise_deg),
+            yaw_accel_noise=est.yaw_accel_psd,
+            initial_rate_std=rad(est.initial_rate_std_deg_s),
+            initial_disturbance_std=rad(min(est.initial_disturbance_deg, est.initial_disturbance_yaw_accel_deg_s2
+                                            * profile.vessel.nomoto_T / profile.vessel.nomoto_K)),
+            # ∝ T: the Kalman scan in docs/steering-benchmark.md (J is lowest near 1e-5·T on all four hulls).
+            disturbance_noise=est.disturbance_psd_per_T * profile.vessel.nomoto_T,
+            gate=est.gate_chi2,
+            wave_filter=est.wave_filter,
+            wave_frequency=est.wave_frequency_rad_s,
+            wave_damping=est.wave_damping,
+            wave_yaw_std=rad(est.wave_yaw_start_deg if est.wave_yaw_tracking else est.wave_yaw_deg),
+            wave_adaptation=est.wave_tracking or est.wave_yaw_tracking,
+            wave_frequency_adaptation=est.wave_tracking,
+            wave_yaw_margin=est.wave_yaw_margin if est.wave_yaw_tracking else 1.0,
+            # Yaw tracking alone only raises σ_w above wave_yaw_deg: a wave model that is too wide costs
+            # the ships little, one that is too narrow lets the wave yaw into the rudder (see the docs).
+            **({"wave_yaw_std_limits": (rad(est.wave_yaw_deg), rad(WAVE_YAW_MAX_DEG))}
+               if est.wave_yaw_tracking and not est.wave_tracking else {}),
+            initial_gyro_bias=initial_gyro_bias,
+            # Back-dated readings (known latency) must stay within the filter's retrodiction window.
+            max_reading_age=max(1.0, 2.0 * heading_latency(config) + 0.5),
+        )
+        return HeadingEstimator(nomoto_model(profile), settings)
 
 
 def heading_latency(config: Config) -> float:

@@ -19,6 +19,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from minorsky.daemon import assemble
+from minorsky.daemon.controller import FirstClassController, SecondClassController
 from minorsky.daemon.emulate import add_parser as add_emulate
 from minorsky.daemon.recording import RecordingError
 from minorsky.daemon.config import (
@@ -76,12 +77,37 @@ def _margins_table(title: str, margins: HurwitzMargins) -> Table:
     return table
 
 
+def _build_as_run(args: argparse.Namespace, path: Path, config: Config, profile: VesselProfile, law: str,
+                  flown: SecondClassController | FirstClassController) -> None:
+    """Build everything `run` builds (estimator, course reference, reading mapper, loop), so that
+    `check` cannot call valid a file the daemon refuses. Raises ConfigError; a stability failure is
+    left to the margin tables."""
+    if args.vessel is None and law == config.control.law:
+        from minorsky.daemon.runtime import build  # what `run` and a SIGHUP reload build, from the file itself
+
+        try:
+            build(path)
+        except UnstableGainsError:
+            pass  # the tables below show which condition fails
+        return
+    # --vessel or --controller: not what `run` flies, so build the same parts from what was given.
+    from minorsky.daemon.closed_loop import ClosedLoop
+
+    ClosedLoop(estimator=assemble.estimator(config, profile),
+               controller=flown,
+               reference=assemble.course_reference(config, profile),
+               feedforward=assemble.feedforward(profile),
+               mapper=assemble.reading_mapper(config),
+               steering=profile.rudder.steering)
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     path, config, profile = _load(args)
     console = Console()
     law = args.controller or config.control.law
     A, B = assemble.minorsky_form(profile)
     flown = assemble.controller(config, profile, law)
+    _build_as_run(args, path, config, profile, law, flown)
     gains = flown.gains   # what is flown: designed gains carry p += n·T2
     lags = assemble.lags(config)
     console.print(f"[bold]{path}[/bold]: valid. Vessel: {profile.vessel.name} "

@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
 from minorsky.daemon.schema import Strict
 from minorsky.daemon.telemetry.settings import ZenohSection
@@ -40,8 +40,10 @@ class HullSection(_Strict):
     name: str = Field(description="what the profile describes")
     length_m: float = Field(160.9, gt=0, le=500, description="length between perpendiculars, m")
     speed_mps: float = Field(gt=0, le=40, description="speed the Nomoto parameters hold at, m/s")
-    nomoto_K: float = Field(gt=0, le=20, description="rudder gain K, 1/s")
-    nomoto_T: float = Field(gt=0, le=2000, description="first-order time constant T, s")
+    # Lower bounds well below any hull (a loaded VLCC has K ≈ 0.05 1/s, a planing boat T ≈ 1 s) but
+    # far above where the gain design's Riccati solution stops existing (K, T ≈ 1e-10).
+    nomoto_K: float = Field(ge=1e-3, le=20, description="rudder gain K, 1/s")
+    nomoto_T: float = Field(ge=0.1, le=2000, description="first-order time constant T, s")
     nomoto_T1: float | None = Field(None, gt=0, le=2000, description="second order: T1, s")
     nomoto_T2: float | None = Field(None, gt=0, le=2000, description="second order: T2, s")
     nomoto_T3: float | None = Field(None, ge=0, le=2000, description="second order: rudder lead T3, s")
@@ -59,22 +61,35 @@ class HullSection(_Strict):
 
 class RudderSection(_Strict):
     max_deg: float = Field(35.0, gt=0, le=60, description="rudder angle limit, deg each side")
-    rate_deg_s: float = Field(2.5, gt=0, le=60, description="steering gear rate limit, deg/s")
+    # SOLAS asks ≥ 2.3°/s; below 0.1°/s no gain design can be solved (LQR: no finite solution).
+    rate_deg_s: float = Field(2.5, ge=0.1, le=60, description="steering gear rate limit, deg/s")
     steering: Literal["rate", "angle"] = Field("rate", description="what the gear takes")
 
 
 class VesselProfile(_Strict):
     vessel: HullSection
     rudder: RudderSection = RudderSection()
+    # The file it was read from, so that an error found only when the profile is assembled names it.
+    _source: str = PrivateAttr("<vessel>")
+
+    @property
+    def source(self) -> str:
+        return self._source
 
 
 # --- the main config (config/default.toml) -----------------------------------------------------
 
 
+GAIN_LIMIT = 1e6  # |gain| above this is a typo, and its products overflow the stability conditions
+
+
 class GainsSection(_Strict):
-    m: float = Field(description="α gain: 1/s (second class), rad/rad (first class)")
-    n: float = Field(description="α' gain: dimensionless (second class), s (first class)")
-    p: float = Field(description="α'' gain: s (second class), s² (first class)")
+    # nan/inf pass a plain float; the controller refuses them only when it is built (a crash at run).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    m: float = Field(ge=-GAIN_LIMIT, le=GAIN_LIMIT, description="α gain: 1/s (second class), rad/rad (first class)")
+    n: float = Field(ge=-GAIN_LIMIT, le=GAIN_LIMIT, description="α' gain: dimensionless (second class), s (first class)")
+    p: float = Field(ge=-GAIN_LIMIT, le=GAIN_LIMIT, description="α'' gain: s (second class), s² (first class)")
 
 
 class ControlSection(_Strict):
@@ -136,6 +151,9 @@ class LagsSection(_Strict):
     accel_s: float = Field(0.0, ge=0, le=10, description="transmission lag T3 of the acceleration, s")
 
 
+WAVE_YAW_MAX_DEG = 20.0  # the top of the range wave_yaw_tracking learns in (assemble.estimator)
+
+
 class EstimatorSection(_Strict):
     wave_filter: bool = Field(True, description="estimate wave-frequency yaw so the rudder ignores it")
     wave_frequency_rad_s: float = Field(0.95, gt=0.05, le=5, description="dominant wave encounter frequency, rad/s")
@@ -153,7 +171,8 @@ class EstimatorSection(_Strict):
     )
     wave_yaw_tracking: bool = Field(
         True, description="learn the RMS wave-frequency yaw online from the compass residual (averaged over "
-        "60 s, retuned every 15 s) and set the wave model's to wave_yaw_margin × it, within wave_yaw_deg … 20°; "
+        "60 s, retuned every 15 s) and set the wave model's to wave_yaw_margin × it, within wave_yaw_deg … 20° "
+        "(so wave_yaw_deg ≤ 20 with it); "
         "the wave frequency stays as configured"
     )
     wave_yaw_margin: float = Field(
@@ -190,6 +209,15 @@ class EstimatorSection(_Strict):
         2e-9, ge=0, le=1e-3, description="process-noise PSD on the yaw acceleration, rad²/s³ (unmodelled yaw "
         "moments beyond the disturbance random walk); lower gives a smoother rate estimate"
     )
+
+    @model_validator(mode="after")
+    def _learned_range_not_empty(self) -> EstimatorSection:
+        # Yaw tracking learns within wave_yaw_deg … 20°: a larger floor leaves it no range at all.
+        if self.wave_yaw_tracking and not self.wave_tracking and self.wave_yaw_deg > WAVE_YAW_MAX_DEG:
+            raise ValueError(f"wave_yaw_deg ({self.wave_yaw_deg:g}) must be at most {WAVE_YAW_MAX_DEG:g} with "
+                             f"wave_yaw_tracking: it is the floor of the range (up to {WAVE_YAW_MAX_DEG:g}°) "
+                             "the tracking learns in")
+        return self
 
 
 class SimGearSection(_Strict):
@@ -392,6 +420,11 @@ class Config(_Strict):
     sim: SimSection = SimSection()
     daemon: DaemonSection = DaemonSection()
     alarms: AlarmsSection = AlarmsSection()
+    _source: str = PrivateAttr("<config>")  # the file it was read from (see VesselProfile._source)
+
+    @property
+    def source(self) -> str:
+        return self._source
 
 
 # --- loading -----------------------------------------------------------------------------------
@@ -433,16 +466,20 @@ def _validation_error(path: Path, err: ValidationError) -> ConfigError:
 
 def parse_config(data: dict[str, Any], path: Path | str = "<config>") -> Config:
     try:
-        return Config.model_validate(data)
+        config = Config.model_validate(data)
     except ValidationError as err:
         raise _validation_error(Path(path), err) from None
+    config._source = str(path)
+    return config
 
 
 def parse_vessel(data: dict[str, Any], path: Path | str = "<vessel>") -> VesselProfile:
     try:
-        return VesselProfile.model_validate(data)
+        profile = VesselProfile.model_validate(data)
     except ValidationError as err:
         raise _validation_error(Path(path), err) from None
+    profile._source = str(path)
+    return profile
 
 
 def load_config(path: Path | str) -> Config:
