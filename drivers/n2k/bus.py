@@ -5,6 +5,13 @@ OS or serial error closes the bus, raises the CAN_BUS alarm through `report_alar
 reader thread opens it again with backoff; the alarm clears once it is back. Error frames are
 counted and raise the alarm while they keep coming. Nothing here ever raises into a caller:
 `send` returns False while the bus is down.
+
+A malformed received line (slcan: serial noise, a cut line; python-can's parser raises
+IndexError/ValueError, or a frame arrives with fewer data bytes than its DLC) is one bad frame,
+not a lost adapter: it is dropped, counted (`malformed`) and logged rate-limited. Only
+`MALFORMED_LOST_AFTER` of them in a row (a wrong baud rate, a device that is not an adapter)
+declare the bus lost. Any other error in one iteration is caught by a LoopGuard; should the
+reader thread end anyway, the bus reports not connected and the CAN_BUS alarm goes up.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from dataclasses import dataclass
 
 import can
 
+from minorsky.drivers.loop_guard import LoopGuard, RejectLog
 from minorsky.drivers.worker import WorkerThread
 
 log = logging.getLogger(__name__)
@@ -31,6 +39,11 @@ AlarmReporter = Callable[[bool, str], None]
 FrameListener = Callable[[can.Message, float], None]  # (frame, receive time on the caller's clock)
 BusFactory = Callable[[], can.BusABC]
 _BUS_ERRORS = (can.CanError, OSError, ValueError)  # pyserial's SerialException is an OSError
+# python-can's slcan parser on a short or garbled line ("T1234", a non-hex digit): the adapter is
+# still there, the line is bad. (A non-UTF-8 byte comes wrapped in a CanOperationError, see _malformed_cause.)
+_MALFORMED = (IndexError, ValueError)
+MALFORMED_LOST_AFTER = 20     # malformed lines in a row: not line noise but an adapter we cannot read
+FAILED_LOST_AFTER = 5         # unexpected reader errors in a row: reopen the bus (and say so)
 
 
 @dataclass(slots=True)
@@ -78,6 +91,10 @@ class CanBus:
         self._last_error_frame: float | None = None
         self._bus_off = False
         self._alarm_reason: str | None = None
+        self._malformed_run = 0                     # malformed lines since the last good one
+        self._malformed_log = RejectLog(f"CAN bus {description}", log)
+        self._guard = LoopGuard(f"CAN bus {description} reader", log)
+        self._reader_ended = False
 
     @classmethod
     def from_settings(cls, interface: str, channel: str, bitrate: int, **kwargs: object) -> CanBus:
@@ -98,11 +115,14 @@ class CanBus:
 
     @property
     def connected(self) -> bool:
-        return self._bus is not None
+        # A reader that died reads nothing and reconnects nothing: not connected, whatever _bus says.
+        return self._bus is not None and not self._worker.died
 
     # --- sending -----------------------------------------------------------------------------
     def send(self, arbitration_id: int, data: bytes) -> bool:
         """Send one extended frame; False (counted) if the bus is down or the send failed."""
+        if self._worker.died:
+            self._reader_died()
         if self.muted:
             self.counts["muted"] += 1
             return False
@@ -131,6 +151,7 @@ class CanBus:
 
     # --- the reader thread -------------------------------------------------------------------
     def start(self) -> None:
+        self._reader_ended = False
         self._worker.start()
 
     def stop(self) -> None:
@@ -183,33 +204,92 @@ class CanBus:
         return True
 
     def _run(self) -> None:
-        next_state_check = 0.0
-        while not self._worker.stopping:
-            bus = self._bus
-            if bus is None:
-                self._open()
-                continue
-            try:
-                message = bus.recv(RECV_TIMEOUT_S)
-            except _BUS_ERRORS as error:
+        try:
+            next_state_check = 0.0
+            failed_run = 0
+            while not self._worker.stopping:
+                try:
+                    next_state_check = self._step(next_state_check)
+                    failed_run = 0
+                except Exception as error:  # noqa: BLE001 - counted, logged, and alarmed if it repeats
+                    self._guard.failed("a receive iteration")
+                    failed_run += 1
+                    bus = self._bus
+                    if failed_run >= FAILED_LOST_AFTER and bus is not None:
+                        failed_run = 0
+                        self._lost(bus, f"the reader failed {FAILED_LOST_AFTER} times in a row: {error!r}")
+                    self._worker.wait(RECV_TIMEOUT_S)   # a fault that repeats must not spin
+        finally:
+            if not self._worker.stopping:
+                self._reader_died()
+
+    def _step(self, next_state_check: float) -> float:
+        """One receive: returns when the controller state is next polled."""
+        bus = self._bus
+        if bus is None:
+            self._open()
+            return next_state_check
+        try:
+            message = bus.recv(RECV_TIMEOUT_S)
+        except _MALFORMED as error:
+            self._malformed(bus, error, None)
+            return next_state_check
+        except (can.CanError, OSError) as error:
+            cause = _malformed_cause(error)
+            if cause is not None:
+                # python-can's slcan keeps the undecodable bytes in its line buffer, so every later
+                # line would fail too: drop them (the attribute is private; absent elsewhere).
+                buffer = getattr(bus, "_buffer", None)
+                if isinstance(buffer, bytearray):
+                    buffer.clear()
+                self._malformed(bus, cause, None)
+            else:
                 self._lost(bus, f"receive failed: {error}")
-                continue
-            now = self.clock()
-            if now >= next_state_check:
-                next_state_check = now + STATE_CHECK_S
-                self._check_state(bus, now)
-            if message is None:
-                continue
-            if message.is_error_frame:
-                self.counts["error_frames"] += 1
-                self._last_error_frame = now
-                self._alarm(True, f"CAN bus {self.description}: error frames")
-                continue
-            if self.muted or not message.is_extended_id or message.is_remote_frame:
-                self.counts["ignored"] += 1
-                continue
-            self.counts["frames_in"] += 1
-            self._dispatch(message, now)
+            return next_state_check
+        now = self.clock()
+        if now >= next_state_check:
+            next_state_check = now + STATE_CHECK_S
+            self._check_state(bus, now)
+        if message is None:
+            return next_state_check
+        if message.is_error_frame:
+            self.counts["error_frames"] += 1
+            self._last_error_frame = now
+            self._alarm(True, f"CAN bus {self.description}: error frames")
+            return next_state_check
+        if not message.is_remote_frame and not message.is_fd and len(message.data) != message.dlc:
+            # slcan passes a cut line on with its DLC but fewer bytes: a listener would decode garbage.
+            self._malformed(bus, None, message)
+            return next_state_check
+        self._malformed_run = 0
+        if self.muted or not message.is_extended_id or message.is_remote_frame:
+            self.counts["ignored"] += 1
+            return next_state_check
+        self.counts["frames_in"] += 1
+        self._dispatch(message, now)
+        return next_state_check
+
+    def _malformed(self, bus: can.BusABC, error: BaseException | None, message: can.Message | None) -> None:
+        self.counts["malformed"] += 1
+        self._malformed_run += 1
+        if message is not None:
+            detail = (f"frame {message.arbitration_id:08X} with DLC {message.dlc} "
+                      f"but {len(message.data)} data bytes")
+        else:
+            detail = f"{type(error).__name__}: {error}"
+        self._malformed_log.rejected("malformed line", detail)
+        if self._malformed_run >= MALFORMED_LOST_AFTER:
+            self._malformed_run = 0
+            self._lost(bus, f"{MALFORMED_LOST_AFTER} malformed lines in a row (last: {detail})")
+
+    def _reader_died(self) -> None:
+        # The reader ended on its own (it should not: its iterations are guarded). Nothing is read
+        # or reopened any more: the daemon must know (once).
+        if self._reader_ended:
+            return
+        self._reader_ended = True
+        self.counts["reader_died"] += 1
+        self._alarm(True, f"CAN bus {self.description}: the reader thread has ended; nothing is received")
 
     def _check_state(self, bus: can.BusABC, now: float) -> None:
         try:
@@ -235,3 +315,10 @@ class CanBus:
                 self.counts["listener_errors"] += 1
                 log.exception("%s: listener %r failed on frame %08X", self.description, listener,
                               message.arbitration_id)
+
+
+def _malformed_cause(error: BaseException) -> BaseException | None:
+    """The decode error behind a python-can read error (slcan decodes each line inside its
+    error_check, so a non-UTF-8 byte becomes CanOperationError from UnicodeDecodeError)."""
+    cause = error.__cause__
+    return cause if isinstance(cause, UnicodeDecodeError) else None
