@@ -12,6 +12,10 @@ than STALE_ORDER_S is not re-sent — a stalled control loop must not keep the r
 and "no order" goes out instead, as after `hold()` and `release()` (at NO_ORDER_RATE_HZ).
 The gear's 127245 position reports become "rudder_angle" readings; their silence for
 `gear_timeout_s` raises the gear_link alarm through `report_alarm(bad, reason)`.
+
+A non-finite order (NaN, ±inf: a bug upstream) is refused — counted, logged, and taken as
+`hold()` — rather than turned into a frame: NaN would make a hard-over pulse or angle. Angle
+orders are clamped to ±π, the range of 127245's angle order.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from typing import Any
 from minorsky.drivers.base import RawReading, ReadingSink
 from minorsky.drivers.n2k import codec
 from minorsky.drivers.n2k.frames import CanId
-from minorsky.drivers.loop_guard import LoopGuard
+from minorsky.drivers.loop_guard import LOG_INTERVAL_S, LoopGuard
 from minorsky.drivers.n2k.node import Node
 from minorsky.drivers.worker import WorkerThread
 
@@ -93,6 +97,7 @@ class CanSteeringGear:
         self._pulse_on: int | None = None   # direction of the pulse being sent
         self._guard = LoopGuard("CAN gear sender", log)
         self._sender_dead = False
+        self._refused_logged = -math.inf   # when a non-finite order was last logged
         node.subscribe(PGN_RUDDER, self._on_rudder)
 
     # --- SteeringGear (control thread: never blocks) ------------------------------------------
@@ -105,12 +110,24 @@ class CanSteeringGear:
             self.report_alarm(True, "CAN gear sender thread ended: no orders reach the gear")
 
     def order(self, value: float) -> None:
+        if not math.isfinite(value):
+            self._refuse(value)
+            self.hold()
+            return
         self._check_sender()
         with self._lock:
             fresh = value != self._order
             self._order, self._order_time, self._released = value, self.clock(), False
         if fresh and self.settings.kind != "rate-pulses":
             self._wake.set()  # a new order goes on the bus now, not at the next repeat slot
+
+    def _refuse(self, value: float) -> None:
+        self.counts["non_finite_orders"] += 1
+        now = self.clock()
+        if now - self._refused_logged >= LOG_INTERVAL_S:   # once per interval: the tick may repeat it at 50 Hz
+            self._refused_logged = now
+            log.error("CAN gear: non-finite rudder order %r refused, holding (%d refused so far)",
+                      value, self.counts["non_finite_orders"])
 
     def hold(self) -> None:
         self._check_sender()
@@ -137,8 +154,8 @@ class CanSteeringGear:
     def _frame_for(self, order: float, now: float) -> tuple[int, dict[str, Any]]:
         s = self.settings
         if s.kind == "angle":
-            limit = 3.2766  # the field's signed 16-bit range at 1e-4 rad
-            return PGN_RUDDER, {"instance": s.instance, "angleOrder": max(-limit, min(limit, order))}
+            # canboat's range for the angle order (wider values do not encode): ±π
+            return PGN_RUDDER, {"instance": s.instance, "angleOrder": max(-math.pi, min(math.pi, order))}
         if s.kind == "rate-pgn":
             return codec.RATE_ORDER_PGN, {"instance": s.instance, "rudderRateOrder": order}
         direction = self._pulse_direction(order, now)

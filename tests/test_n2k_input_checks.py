@@ -1,0 +1,110 @@
+"""What the N2K drivers refuse: non-finite gear orders, out-of-range headings, truncated fast packets."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from minorsky.drivers.base import RawReading
+from minorsky.drivers.n2k import codec
+from minorsky.drivers.n2k.gear import DIRECTION_NO_ORDER, CanSteeringGear, GearSettings
+
+
+def wait_for(predicate: Callable[[], object], timeout: float = 5.0) -> None:
+    until = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > until:
+            raise AssertionError("condition not met in time")
+        time.sleep(0.01)
+
+
+class StubNode:
+    """Stands in for the node: records what is sent (as test_n2k_sources_gear's, without the daemon)."""
+
+    def __init__(self) -> None:
+        self.sent: list[tuple[int, bytes]] = []
+        self.lock = threading.Lock()
+        self.address = 40
+
+    def subscribe(self, pgn: int, subscriber: Any) -> None:
+        pass
+
+    def send(self, pgn: int, payload: bytes, priority: int | None = None, destination: int = 255) -> bool:
+        with self.lock:
+            self.sent.append((pgn, payload))
+        return True
+
+    def decoded(self, pgn: int) -> list[dict[str, Any]]:
+        with self.lock:
+            return [codec.decode(p, d) for p, d in self.sent if p == pgn]  # type: ignore[misc]
+
+
+class ListSink:
+    def __init__(self) -> None:
+        self.readings: list[RawReading] = []
+
+    def put(self, reading: RawReading) -> None:
+        self.readings.append(reading)
+
+
+def orders_in(node: StubNode, kind: str) -> list[dict]:
+    """The decoded frames that order the rudder to move (angle, direction or rate)."""
+    pgn = codec.RATE_ORDER_PGN if kind == "rate-pgn" else 127245
+    return [d for d in node.decoded(pgn) if d.get("angleOrder") is not None
+            or d.get("directionOrder") not in (None, DIRECTION_NO_ORDER) or d.get("rudderRateOrder") is not None]
+
+
+@pytest.mark.parametrize("kind", ["angle", "rate-pulses", "rate-pgn"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_order_is_refused_and_held(kind: str, bad: float, caplog: pytest.LogCaptureFixture) -> None:
+    node = StubNode()
+    gear = CanSteeringGear(node, GearSettings(kind=kind, order_rate_hz=20.0), epoch=time.monotonic())  # type: ignore[arg-type]
+    gear.start(ListSink())
+    try:
+        for _ in range(5):
+            gear.order(bad)
+        wait_for(lambda: len(node.sent) >= 2)   # the sender has run: "no order" frames
+        time.sleep(0.1)
+        assert orders_in(node, kind) == []
+        assert gear.counts["non_finite_orders"] == 5
+        refusals = [r for r in caplog.records if "non-finite" in r.getMessage()]
+        assert len(refusals) == 1 and refusals[0].levelname == "ERROR"   # rate-limited
+    finally:
+        gear.stop()
+
+
+def test_a_non_finite_order_after_a_good_one_stops_the_rudder() -> None:
+    node = StubNode()
+    gear = CanSteeringGear(node, GearSettings(kind="rate-pulses", order_rate_hz=20.0), epoch=time.monotonic())  # type: ignore[arg-type]
+    gear.start(ListSink())
+    try:
+        gear.order(gear.settings.max_rate)   # full starboard: the pulse stays on
+        wait_for(lambda: len(orders_in(node, "rate-pulses")) >= 1)
+        with node.lock:
+            before = len(node.sent)
+        gear.order(math.nan)
+        time.sleep(1.3)   # "no order" repeats at 2 Hz; a NaN pulse would be full on, to port, at 20 Hz
+        with node.lock:   # (the first may have been on its way as NaN was ordered)
+            after = [codec.decode(pgn, payload) for pgn, payload in node.sent[before + 1:]]
+        assert len(after) >= 2
+        assert all(d is not None and d["directionOrder"] == DIRECTION_NO_ORDER for d in after)
+    finally:
+        gear.stop()
+
+
+def test_angle_orders_are_clamped_to_the_field_range() -> None:
+    node = StubNode()
+    gear = CanSteeringGear(node, GearSettings(kind="angle"), epoch=time.monotonic())  # type: ignore[arg-type]
+    gear.start(ListSink())
+    try:
+        gear.order(4.0)
+        wait_for(lambda: len(orders_in(node, "angle")) >= 1)
+        assert orders_in(node, "angle")[0]["angleOrder"] == pytest.approx(math.pi, abs=1e-4)
+        assert gear.counts["encode_errors"] == 0
+    finally:
+        gear.stop()
