@@ -77,6 +77,9 @@ class ClosedLoop:
         self.engaged = False
         self._reference_engaged = False
         self.rudder_angle: float | None = None
+        # The last angle ordered to an angle gear (steering_modes records it): where the rudder
+        # stands when no rudder sensor says, so a change-over without one does not jump it midships.
+        self.ordered_angle: float | None = None
         self._pending_heading: tuple[float, str | None] | None = None
         self.set_heading_value: float | None = None  # the commanded course, once engaged
 
@@ -99,11 +102,17 @@ class ClosedLoop:
         """A course change; applied once engaged (the set heading changes only by command)."""
         self._pending_heading = (heading, direction)
 
+    def present_rudder(self) -> float:
+        """The rudder as measured, else as last ordered to an angle gear, else midships."""
+        if self.rudder_angle is not None:
+            return self.rudder_angle
+        return self.ordered_angle if self.ordered_angle is not None else 0.0
+
     def _hold_order(self) -> float:
         # No movement: zero rate for a rate gear, the present rudder for an angle gear.
         if self.steering == "rate":
             return 0.0
-        return self.rudder_angle if self.rudder_angle is not None else 0.0
+        return self.present_rudder()
 
     def tick(self, now: float, dt: float, raw_readings: dict[str, float]) -> TickResult:
         """A tick on the plant protocol's readings, all stamped with the tick time."""
@@ -128,7 +137,7 @@ class ClosedLoop:
                 self.set_heading_value = estimate.heading
             elif self._pending_heading is None:
                 self._pending_heading = (self.set_heading_value, None)
-            self.controller.reset(self.rudder_angle if self.rudder_angle is not None else 0.0)
+            self.controller.reset(self.present_rudder())
         if self._pending_heading is not None:
             self.reference.set_heading(*self._pending_heading)
             self.set_heading_value = self._pending_heading[0]

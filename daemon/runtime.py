@@ -41,8 +41,13 @@ log = logging.getLogger(__name__)
 TIME_QUANTUM_S = 0.001  # daemon times on a 1 ms grid: intervals repeat, so the filter's
                         # discretisation cache hits instead of an expm per reading
 LEARNED_SAVE_INTERVAL_S = 600.0
+STALL_SOURCE = "control_loop"  # the watchdog alarm's source when the loop-watchdog thread reports a stall
+# [daemon] keys read once, at start (drivers, links, the recorder, source supervision): a reload
+# cannot swap them. The same for the source-health keys of [alarms].
 RESTART_SECTIONS = ("drivers", "steering_gear", "nmea", "nmea_output", "can", "mavlink", "zenoh", "control_socket",
-                    "record_dir")  # built once at start: a reload cannot swap them
+                    "state_dir", "record_dir", "record_file_mb", "record_budget_mb", "record_flush_s", "record_file_s",
+                    "record_state_s", "heading_sources", "heading_timeout_s", "rate_timeout_s")
+RESTART_ALARM_KEYS = ("frozen_time_s", "max_consecutive_rejects", "recovery_time_s")
 STATUS_LOG_EVERY = 10  # status intervals between status lines in the log (journal)
 RECORDER_CLOSE_TIMEOUT_S = 10.0  # at shutdown: room for the footer and a slow fsync
 
@@ -104,6 +109,10 @@ class Daemon:
         self.invalid: dict[str, int] = {}
         self.follow_up_angle = 0.0
         self.jog: tuple[float, float] | None = None  # (direction ±1, until)
+        # A rate gear held this tick for want of a fresh rudder angle (the reason), and whether
+        # the steering failure it raises is up (steering_modes.report_rudder_feedback).
+        self.rudder_feedback_missing: str | None = None
+        self.rudder_feedback_alarm = False
         self.no_heading_since: float | None = None
         self.track: RadioTrack | None = None
         self.radio: tuple[float, float] | None = None  # (time, relative bearing) of the latest radio reading
@@ -228,13 +237,19 @@ class Daemon:
             time.sleep(min(0.25, timeout / 4))
             now = self.clock()
             silent = now - self.last_tick_end
+            # Logged at once from here (the stalled loop can log nothing); the alarm itself is
+            # reported to the monitor, which raises it on the first tick that runs again, so the
+            # status, telemetry and the recording show it, and clears it once this thread sees
+            # the ticks resume.
             if silent > timeout and stalled_since is None:
                 stalled_since = self.last_tick_end
-                self.supervisor.record(AlarmEvent(now - self.epoch, AlarmId.WATCHDOG, True,
-                                                  f"no control tick for {silent:.1f} s (limit {timeout:g} s)"))
+                reason = f"no control tick for {silent:.1f} s (limit {timeout:g} s)"
+                log.error("ALARM watchdog: %s", reason)
+                self.supervisor.alarms.report(AlarmId.WATCHDOG, STALL_SOURCE, True, reason)
             elif silent <= timeout and stalled_since is not None:
-                self.supervisor.record(AlarmEvent(now - self.epoch, AlarmId.WATCHDOG, False,
-                                                  f"control ticks resumed after {self.last_tick_end - stalled_since:.1f} s"))
+                reason = f"control ticks resumed after {self.last_tick_end - stalled_since:.1f} s"
+                log.warning("watchdog: %s", reason)
+                self.supervisor.alarms.report(AlarmId.WATCHDOG, STALL_SOURCE, False, reason)
                 stalled_since = None
 
     def _recording_failed(self, reason: str) -> None:
@@ -345,15 +360,31 @@ class Daemon:
             log.error("reload refused, keeping the running config: %s", err)
             self.notifier.ready()
             return
+        except Exception:  # noqa: BLE001 — a reload must never stop the helm; logged with its traceback
+            log.exception("reload refused, keeping the running config: building %s failed", self.config_path)
+            self.notifier.ready()
+            return
         old = self.assembly
-        changed = [key for key in RESTART_SECTIONS
+        changed = [f"daemon.{key}" for key in RESTART_SECTIONS
                    if getattr(old.config.daemon, key) != getattr(fresh.config.daemon, key)]
-        if changed or old.config.sim != fresh.config.sim:
-            # Drivers and links keep running as they are: they are built once, at start.
-            log.warning("reload: [%s] changed and apply only after a restart",
-                        ", ".join(f"daemon.{key}" for key in changed) + (", sim" if old.config.sim != fresh.config.sim else ""))
-        # Keep what the running estimator knows and the set heading; take the new tuning,
-        # gains and limits (a new estimator tuning applies from the next restart).
+        changed += [f"alarms.{key}" for key in RESTART_ALARM_KEYS
+                    if getattr(old.config.alarms, key) != getattr(fresh.config.alarms, key)]
+        changed += [section for section in ("estimator", "sim")
+                    if getattr(old.config, section) != getattr(fresh.config, section)]
+        if changed:
+            # Drivers, links, the recorder and the estimator keep running as they are.
+            log.warning("reload: %s changed and apply only after a restart", ", ".join(changed))
+        # The config that now runs: the new one, but with what applies only after a restart as it
+        # was; the recording and the status name this one, so a replay flies what flew.
+        running = fresh.config.model_copy(update={
+            "estimator": old.config.estimator, "sim": old.config.sim,
+            "daemon": fresh.config.daemon.model_copy(
+                update={key: getattr(old.config.daemon, key) for key in RESTART_SECTIONS}),
+            "alarms": fresh.config.alarms.model_copy(
+                update={key: getattr(old.config.alarms, key) for key in RESTART_ALARM_KEYS}),
+        })
+        fresh.config = running
+        # Keep what the running estimator knows and the set heading; take the new gains and limits.
         fresh.loop.estimator = old.loop.estimator
         fresh.loop.rudder_angle = old.loop.rudder_angle
         self.assembly = fresh
@@ -381,6 +412,10 @@ class Daemon:
                 break
             raw = RawReading(raw.source, raw.value, _quantised(min(raw.time, now)), raw.valid)
             reading = mapper.map_one(raw.source, raw.value, raw.time) if raw.valid else None
+            if raw.valid and mapper.impossible(raw.source, raw.value):
+                # Refused by the mapper: the source's health counts it as an invalid reading, so
+                # an instrument that keeps sending nonsense is failed over like a flagged one.
+                raw = RawReading(raw.source, raw.value, raw.time, False)
             if not raw.valid:
                 self.invalid[raw.source] = self.invalid.get(raw.source, 0) + 1
             if self.recording is not None:
@@ -408,11 +443,18 @@ class Daemon:
         readings = self._drain(now)
         selected = self.supervisor.select(now, loop.estimator.estimate())
         # Steer by one heading source, the highest-priority healthy one; the others are watched
-        # (heading monitor) but do not pull the estimate. A rate gyro found unhealthy (stuck,
-        # silent, flagged invalid) stops feeding it too: the compass alone still gives α, α', α''.
-        rate_valid = self.supervisor.rate_valid()
+        # (heading monitor) but do not pull the estimate — except while the estimator rejects the
+        # steering source's readings (a jump): then the other healthy ones are heard too, so the
+        # estimator can tell a faulty jump (the others still fit: it keeps rejecting, and health
+        # fails it over) from a real one (nothing else fits: it re-acquires). A rate gyro found
+        # unhealthy (stuck, silent, flagged invalid) stops feeding it: the compass alone still
+        # gives α, α', α''.
+        supervisor = self.supervisor
+        rate_valid = supervisor.rate_valid()
+        disputed = supervisor.rejecting(selected)
         readings = [r for r in readings
-                    if (r.measures is not Measures.HEADING or r.source == selected)
+                    if (r.measures is not Measures.HEADING or r.source == selected
+                        or (disputed and supervisor.statuses[r.source].healthy))
                     and (r.measures is not Measures.RATE or rate_valid)]
         result = loop.tick_readings(now, dt, readings)
         self.last_result = result

@@ -8,11 +8,14 @@ needs the radio route), so heading hold does not use it.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
 from minorsky.estimation.angles import wrap_2pi
 from minorsky.estimation.readings import Measures, Reading
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,6 +43,18 @@ _MEASURES = {
     "rudder_angle": Measures.RUDDER_ANGLE,
 }
 
+# Values no instrument on a ship can give: a reading beyond them is a fault (a garbled field, a
+# wrong unit), refused rather than fed to the estimator, where one absurd rudder or rate value
+# swings the estimate and the rudder with it. A heading must lie in [0°, 360°]; no hull turns at
+# 60°/s, and no rudder stands at 60°.
+MAX_RATE = math.radians(60.0)     # rad/s
+MAX_RUDDER = math.radians(60.0)   # rad
+_LIMITS = {
+    Measures.HEADING: (0.0, 2.0 * math.pi),
+    Measures.RATE: (-MAX_RATE, MAX_RATE),
+    Measures.RUDDER_ANGLE: (-MAX_RUDDER, MAX_RUDDER),
+}
+
 
 class ReadingMapper:
     """Turns one tick's `readings()` dict into `Reading`s stamped with the tick time."""
@@ -52,13 +67,30 @@ class ReadingMapper:
         # arrived, so the estimator back-dates it (seed §9: a lag left uncompensated costs damping).
         self.latency = latency or {}
         self.ignored: dict[str, int] = {}
+        self.out_of_range: dict[str, int] = {}
+
+    def impossible(self, source: str, value: float) -> bool:
+        """A finite value of a known source outside what its instrument can read (see _LIMITS)."""
+        measures = _MEASURES.get(source)
+        if measures is None or not math.isfinite(value):
+            return False
+        low, high = _LIMITS[measures]
+        return not low <= value <= high
 
     def map_one(self, source: str, value: float, time: float) -> Reading | None:
-        """One raw value as a typed reading; None for what heading control does not use."""
+        """One raw value as a typed reading; None for what heading control does not use, or cannot be."""
         measures = _MEASURES.get(source)
         if measures is None or not math.isfinite(value):
             self.ignored[source] = self.ignored.get(source, 0) + 1
             return None
+        if self.impossible(source, value):
+            count = self.out_of_range[source] = self.out_of_range.get(source, 0) + 1
+            if count in (1, 10, 100) or count % 1000 == 0:
+                log.warning("%s: %.6g is outside what the instrument can read (%d refused so far)",
+                            source, value, count)
+            return None
+        if measures is Measures.HEADING:
+            value = wrap_2pi(value)  # 360° is 0°
         if source == "magnetic":
             value = self.compass.true_heading(value)
         return Reading(source, measures, value, time - self.latency.get(source, 0.0), self.noise.get(source))

@@ -12,6 +12,7 @@ import logging
 import math
 from typing import TYPE_CHECKING
 
+from minorsky.daemon.alarms import AlarmId
 from minorsky.daemon.closed_loop import TickResult
 from minorsky.daemon.helm import Mode
 from minorsky.estimation.angles import wrap_pi
@@ -23,19 +24,40 @@ log = logging.getLogger("minorsky.daemon.runtime")  # the same log lines as befo
 
 TRACK_DEADBAND = math.radians(0.2)  # TRACK: smaller set-heading changes are not worth a new turn
 FOLLOW_UP_TIME_CONSTANT_S = 1.0  # a rate gear in follow-up closes on the set angle this fast
+FEEDBACK_SOURCE = "rudder_feedback"  # the steering-failure alarm's source when a rate gear has no rudder angle
 
 
 def steer(daemon: Daemon, now: float, result: TickResult) -> None:
     """Order the gear for this tick according to the mode (STANDBY orders nothing)."""
     loop = daemon.assembly.loop
+    daemon.rudder_feedback_missing = None
     if daemon.mode is Mode.TRACK:
         follow_track(daemon, now)
     if daemon.mode in (Mode.AUTO, Mode.TRACK):
         steer_auto(daemon, now, result)
     elif daemon.mode is Mode.FOLLOW_UP:
-        daemon.gear.order(towards_angle(daemon, daemon.follow_up_angle, loop.rudder_angle))
+        order(daemon, towards_angle(daemon, daemon.follow_up_angle, now))
     elif daemon.mode is Mode.NON_FOLLOW_UP:
         steer_jog(daemon, now, loop.rudder_angle)
+    report_rudder_feedback(daemon)
+
+
+def order(daemon: Daemon, value: float) -> None:
+    """Order the gear; an angle gear's order is kept as where its rudder stands (closed_loop.present_rudder)."""
+    daemon.gear.order(value)
+    if daemon.gear.steering == "angle":
+        daemon.assembly.loop.ordered_angle = value
+
+
+def report_rudder_feedback(daemon: Daemon) -> None:
+    """Raise (or clear) the steering failure while a rate gear is held for want of a rudder angle."""
+    missing = daemon.rudder_feedback_missing
+    if (missing is not None) != daemon.rudder_feedback_alarm:
+        daemon.rudder_feedback_alarm = missing is not None
+        reason = missing if missing is not None else "rudder angle back, or not needed"
+        if missing is not None:
+            log.error("rate gear held: %s", missing)
+        daemon.supervisor.alarms.report(AlarmId.STEERING_FAILURE, FEEDBACK_SOURCE, missing is not None, reason)
 
 
 def follow_track(daemon: Daemon, now: float) -> None:
@@ -59,28 +81,39 @@ def steer_auto(daemon: Daemon, now: float, result: TickResult) -> None:
         if daemon.no_heading_since is not None:
             log.warning("heading valid again after %.1f s; steering resumed", now - daemon.no_heading_since)
             daemon.no_heading_since = None
-        daemon.gear.order(result.plant_order)
+        order(daemon, result.plant_order)
         return
     # No valid heading: stop ordering rudder movement; after a while, midships.
     if daemon.no_heading_since is None:
         daemon.no_heading_since = now
         log.error("no valid heading: holding the rudder")
     if now - daemon.no_heading_since < daemon.assembly.config.daemon.midships_after_s:
-        daemon.gear.order(0.0 if daemon.gear.steering == "rate" else present_rudder(daemon))
+        order(daemon, 0.0 if daemon.gear.steering == "rate" else present_rudder(daemon))
     else:
-        daemon.gear.order(towards_angle(daemon, 0.0, daemon.assembly.loop.rudder_angle))
+        order(daemon, towards_angle(daemon, 0.0, now))
 
 
 def present_rudder(daemon: Daemon) -> float:
-    rudder = daemon.assembly.loop.rudder_angle
-    return 0.0 if rudder is None else rudder
+    return daemon.assembly.loop.present_rudder()
 
 
-def towards_angle(daemon: Daemon, target: float, rudder: float | None) -> float:
-    """An order that takes the rudder to `target`: the angle itself, or a rate toward it."""
+def towards_angle(daemon: Daemon, target: float, now: float) -> float:
+    """An order that takes the rudder to `target`: the angle itself, or a rate toward it.
+
+    A rate gear needs a fresh rudder angle to close on: with none, or one older than the
+    steering alarm's feedback timeout (the sensor died), it is held (rate 0) rather than
+    driven by a stale angle into the stop, and the steering failure is raised."""
     if daemon.gear.steering == "angle":
         return target
-    if rudder is None:
+    rudder = daemon.assembly.loop.rudder_angle
+    seen = daemon.supervisor.rudder_time
+    timeout = daemon.supervisor.alarms.limits.steering_feedback_timeout
+    if rudder is None or seen is None:
+        daemon.rudder_feedback_missing = "no rudder angle: a rate gear cannot be taken to a set angle"
+        return 0.0
+    if now - seen > timeout:
+        daemon.rudder_feedback_missing = (f"no rudder angle for {now - seen:.1f} s (limit {timeout:g} s): "
+                                          "a rate gear cannot be taken to a set angle")
         return 0.0
     max_rate = math.radians(daemon.assembly.profile.rudder.rate_deg_s)
     return max(-max_rate, min(max_rate, (target - rudder) / FOLLOW_UP_TIME_CONSTANT_S))
@@ -89,12 +122,12 @@ def towards_angle(daemon: Daemon, target: float, rudder: float | None) -> float:
 def steer_jog(daemon: Daemon, now: float, rudder: float | None) -> None:
     if daemon.jog is None or now > daemon.jog[1]:
         daemon.jog = None
-        daemon.gear.order(0.0 if daemon.gear.steering == "rate" else present_rudder(daemon))
+        order(daemon, 0.0 if daemon.gear.steering == "rate" else present_rudder(daemon))
         return
     direction = daemon.jog[0]
     max_rate = math.radians(daemon.assembly.profile.rudder.rate_deg_s)
     if daemon.gear.steering == "rate":
-        daemon.gear.order(direction * max_rate)
+        order(daemon, direction * max_rate)
     else:
         limit = math.radians(daemon.assembly.profile.rudder.max_deg)
-        daemon.gear.order(max(-limit, min(limit, present_rudder(daemon) + direction * max_rate * 0.5)))
+        order(daemon, max(-limit, min(limit, present_rudder(daemon) + direction * max_rate * 0.5)))

@@ -139,8 +139,28 @@ class Supervisor:
             self._bias = estimate.gyro_bias
         return moved
 
+    def rejecting(self, name: str | None) -> bool:
+        """The estimator is rejecting the source's readings (a jump, or a fault not yet proven)."""
+        return name is not None and name in self.health and self.health[name].rejecting
+
+    def _readmit_agreeing(self, now: float) -> None:
+        """A source gated out while another steered is not fed to the estimator, so no verdict
+        could clear it: once it agrees with the steering source again (within half the heading
+        monitor's limit) it may prove itself healthy over its recovery time."""
+        steering = self.selected
+        if steering is None or steering not in self.headings:
+            return
+        agree = 0.5 * self.alarms.limits.heading_monitor_limit
+        for name in self.priorities:
+            health = self.health[name]
+            if (name != steering and health.gated_out and name in self.headings
+                    and abs(wrap_pi(self.headings[name] - self.headings[steering])) < agree):
+                log.info("%s agrees with %s again: re-admitted on probation", name, steering)
+                health.accepted(now)
+
     def select(self, now: float, estimate: HeadingEstimate | None) -> str | None:
         """The heading source to steer by now (None: no valid heading)."""
+        self._readmit_agreeing(now)
         turn_rate = None if estimate is None else abs(estimate.rate)
         turn_accel = None if estimate is None else abs(estimate.rate_rate)
         moved = self._moved(now, estimate)

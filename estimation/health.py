@@ -161,6 +161,16 @@ class SourceHealth:
     # ------------------------------------------------------------------ verdict
 
     @property
+    def rejecting(self) -> bool:
+        """The estimator rejected this source's latest compared reading."""
+        return self._rejects > 0
+
+    @property
+    def gated_out(self) -> bool:
+        """Failed for "gated out repeatedly", until a reading of it is accepted (or `accepted` is called)."""
+        return self._gated_since is not None
+
+    @property
     def unchanged_since(self) -> float | None:
         """When the latest valid value began its present unchanged run (None: no valid value yet)."""
         return self._value_since

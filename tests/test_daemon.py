@@ -216,7 +216,7 @@ def test_stuck_control_loop_stops_watchdog_pings(tmp_path: Path) -> None:
         time.sleep(1.5)
         window["released"] = time.monotonic()
         release.set()
-        time.sleep(1.0)
+        time.sleep(3.0)  # the alarm clears after its clear_delay (2 s) of good ticks
 
     run_in_process(daemon, actions)
     pings = notifier.times("WATCHDOG=1")
@@ -227,6 +227,9 @@ def test_stuck_control_loop_stops_watchdog_pings(tmp_path: Path) -> None:
     assert daemon.gear.watchdog_stops >= 1  # meanwhile the gear stopped itself for want of orders
     watchdog = [e for e in daemon.supervisor.events if e.alarm.value == "watchdog"]
     assert [e.raised for e in watchdog] == [True, False]  # raised during the stall, cleared after
+    # Raised through the monitor (so status, telemetry and recording carry it), naming the stall.
+    assert watchdog[0].source == "control_loop" and "no control tick" in watchdog[0].reason
+    assert "resumed" in watchdog[1].reason
 
 
 def test_sigterm_holds_and_releases_the_gear(tmp_path: Path) -> None:

@@ -83,3 +83,21 @@ def test_moved_calls_an_unchanged_run_frozen_only_after_frozen_time() -> None:
     for k in range(150):
         other.observe(0.1 * k, 1.0)
         assert other.status(0.1 * k, expected_change_rate=0.0).healthy or k == 0
+
+
+def test_a_steering_compass_that_jumps_is_failed_over_while_the_other_agrees(tmp_path: Path) -> None:
+    rig = engaged_rig(tmp_path, extra='[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]')
+    set_heading = math.degrees(rig.daemon.assembly.loop.set_heading_value)
+    jump = {"deg": 30.0}
+    rig.filters.append(lambda source, value: (value + math.radians(jump["deg"])) % (2 * math.pi)
+                       if source == "gyrocompass" else value)
+    rig.step(10.0)
+    supervisor = rig.daemon.supervisor
+    assert supervisor.selected == "magnetic"
+    assert rig.status("gyrocompass").reason == "gated out repeatedly"
+    assert rig.daemon.assembly.loop.estimator.reacquired == {}  # the jump was never taken for the ship's
+    rig.step(60.0)
+    assert abs(rig.true_heading_deg() - set_heading) < 2.0     # before: steered 30° off course
+    jump["deg"] = 0.0  # the gyrocompass reads right again: re-admitted, proven, preferred again
+    rig.step(20.0)
+    assert supervisor.selected == "gyrocompass" and rig.status("gyrocompass").healthy

@@ -1,0 +1,60 @@
+"""SIGHUP reload: a config that fails while being built leaves the helm as it was, and what applies
+only after a restart stays as it runs, in the assembly's config (what status, recording and
+replay name). Fake-clock daemon (tests/fake_clock_rig.py)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import pytest
+
+from minorsky.daemon import runtime
+
+from fake_clock_rig import Rig, write_config
+
+
+def engaged(tmp_path: Path) -> Rig:
+    rig = Rig(write_config(tmp_path))
+    rig.step(20.0)
+    rig.command(command="engage")
+    rig.step(5.0)
+    return rig
+
+
+def test_a_config_that_fails_to_build_is_refused_and_the_helm_steers_on(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    rig = engaged(tmp_path)
+    before = rig.daemon.assembly
+
+    def failing_build(path: Path, learned: object = None) -> runtime.Assembly:
+        raise ValueError("wave_yaw_std_limits must be (low, high)")  # what a bad section once raised
+
+    monkeypatch.setattr(runtime, "build", failing_build)
+    with caplog.at_level(logging.ERROR, logger="minorsky.daemon.runtime"):
+        rig.daemon.reload()
+    assert rig.daemon.assembly is before
+    assert "reload refused" in caplog.text and "wave_yaw_std_limits" in caplog.text
+    rig.step(5.0)
+    assert rig.daemon.mode is runtime.Mode.AUTO and rig.gear.value is not None
+
+
+def test_restart_only_keys_keep_their_running_values_after_a_reload(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    rig = engaged(tmp_path)
+    path = rig.daemon.config_path
+    text = path.read_text()
+    text = text.replace("[estimator]\n", "[estimator]\nheading_noise_deg = 2.0\n")
+    text += "[daemon]\nrecord_budget_mb = 5.0\nmidships_after_s = 7.0\n[alarms]\nfrozen_time_s = 30.0\noff_heading_limit_deg = 9.0\n"
+    path.write_text(text)
+    with caplog.at_level(logging.WARNING, logger="minorsky.daemon.runtime"):
+        rig.daemon.reload()
+    running = rig.daemon.assembly.config
+    assert running.estimator.heading_noise_deg == 0.2           # the running estimator's tuning
+    assert running.daemon.record_budget_mb == 1024.0            # the recorder built at start
+    assert running.alarms.frozen_time_s == 10.0                 # source health built at start
+    assert running.daemon.midships_after_s == 7.0               # these apply at once
+    assert running.alarms.off_heading_limit_deg == 9.0
+    for key in ("daemon.record_budget_mb", "alarms.frozen_time_s", "estimator"):
+        assert key in caplog.text
+    assert rig.daemon.mode is runtime.Mode.AUTO
