@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -12,7 +13,9 @@ import pytest
 
 from minorsky.drivers.base import RawReading
 from minorsky.drivers.n2k import codec
+from minorsky.drivers.n2k.frames import CanId
 from minorsky.drivers.n2k.gear import DIRECTION_NO_ORDER, CanSteeringGear, GearSettings
+from minorsky.drivers.n2k.sources import N2kSources, SourceMapping
 
 
 def wait_for(predicate: Callable[[], object], timeout: float = 5.0) -> None:
@@ -108,3 +111,48 @@ def test_angle_orders_are_clamped_to_the_field_range() -> None:
         assert gear.counts["encode_errors"] == 0
     finally:
         gear.stop()
+
+
+# --- headings beyond the field's range ---------------------------------------------------------
+class SubscribingNode:
+    def subscribe(self, pgn: int, subscriber: Any) -> None:
+        pass
+
+
+def heading_payload(raw: int, reference: int = 0) -> bytes:
+    # 127250: SID, heading (1e-4 rad, unsigned), deviation, variation (n/a), reference (2 bits) + reserved
+    return struct.pack("<BHhhB", 0, raw, 0x7FFF, 0x7FFF, 0xFC | reference)
+
+
+@pytest.mark.parametrize("raw", [63500, 65000, 65532])
+@pytest.mark.parametrize("key, reference, corrections", [("gyrocompass", "true", "daemon"),
+                                                         ("magnetic", "magnetic", "daemon"),
+                                                         ("magnetic", "magnetic", "frame")])
+def test_a_heading_beyond_two_pi_gives_no_reading(raw: int, key: str, reference: str, corrections: str) -> None:
+    mapping = SourceMapping(127250, key, reference, corrections=corrections)
+    sources = N2kSources(SubscribingNode(), [mapping], epoch=0.0)  # type: ignore[arg-type]
+    payload = heading_payload(raw, 0 if reference == "true" else 1)
+    assert sources.readings_from(CanId(2, 127250, 7, 255), payload, 1.0) == []
+    assert sources.counts["out_of_range"] == 1
+
+
+def test_headings_up_to_two_pi_are_kept_and_two_pi_is_north() -> None:
+    sources = N2kSources(SubscribingNode(), [SourceMapping(127250, "gyrocompass", "true")], epoch=0.0)  # type: ignore[arg-type]
+    north = sources.readings_from(CanId(2, 127250, 7, 255), heading_payload(62832), 1.0)   # 2π, rounded
+    assert [(r.source, r.valid) for r in north] == [("gyrocompass", True)]
+    assert north[0].value == pytest.approx(0.0, abs=1e-4)
+    east = sources.readings_from(CanId(2, 127250, 7, 255), heading_payload(15708), 1.0)
+    assert east[0].value == pytest.approx(math.pi / 2, abs=1e-4)
+    assert sources.counts["out_of_range"] == 0
+
+
+def test_a_bearing_beyond_two_pi_gives_no_reading() -> None:
+    mapping = SourceMapping(129284, "bearing_to_waypoint", "true")
+    sources = N2kSources(SubscribingNode(), [mapping], epoch=0.0)  # type: ignore[arg-type]
+    good = codec.encode(129284, {"courseBearingReference": 0, "bearingPositionToDestinationWaypoint": 0.7})
+    assert len(sources.readings_from(CanId(2, 129284, 7, 255), good, 1.0)) == 1
+    # Patch the bearing's raw bits (the encoder refuses the value): 6.5 rad.
+    offset = good.index(struct.pack("<H", 7000))
+    bad = good[:offset] + struct.pack("<H", 65000) + good[offset + 2:]
+    assert sources.readings_from(CanId(2, 129284, 7, 255), bad, 1.0) == []
+    assert sources.counts["out_of_range"] == 1

@@ -3,6 +3,8 @@
 ATTITUDE.yaw is the EKF's true heading (a gyrocompass-like source by default), yawspeed the rate
 of turn, GLOBAL_POSITION_INT.hdg a second heading, and the servo output read back through the
 PWM calibration the rudder angle. Each reading is stamped when it arrived, on the daemon's clock.
+A heading field beyond its range (hdg > 35999 cdeg, other than 65535 "unknown") gives no reading
+and is counted in `rejected["out_of_range"]`: wrapped, it would be a believable wrong heading.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from minorsky.drivers.base import RawReading, ReadingSink
+from minorsky.drivers.loop_guard import RejectLog
 from minorsky.drivers.mavlink.link import MavlinkLink
 from minorsky.drivers.mavlink.pwm import PwmCalibration
 from minorsky.drivers.mavlink.settings import MavlinkSection
@@ -22,6 +25,7 @@ from minorsky.drivers.mavlink.settings import MavlinkSection
 log = logging.getLogger(__name__)
 
 UNKNOWN_HDG = 65535
+MAX_HDG = 35999     # cdeg: GLOBAL_POSITION_INT.hdg is 0…359.99°
 
 
 class FlightControllerWatch:
@@ -73,6 +77,8 @@ class MavlinkDriver:
         self.starts = starts or []          # threads started and stopped with the links (the gear's sender)
         self.sink: ReadingSink | None = None
         self.published: Counter[str] = Counter()
+        self.rejected: Counter[str] = Counter()
+        self._rejects = RejectLog("MAVLink flight controller", log)
         self.target = (section.fc_system, section.fc_component_id)
         if section.flight_controller:
             fc = links[0]
@@ -116,7 +122,11 @@ class MavlinkDriver:
                 self._put("rate_gyro", message.yawspeed)
         elif kind == "GLOBAL_POSITION_INT":
             if section.position_heading is not None and message.hdg != UNKNOWN_HDG:
-                self._put(section.position_heading, math.radians(message.hdg / 100.0) % (2.0 * math.pi))
+                if message.hdg > MAX_HDG:
+                    self.rejected["out_of_range"] += 1
+                    self._rejects.rejected("out of range", f"GLOBAL_POSITION_INT.hdg {message.hdg} cdeg")
+                else:
+                    self._put(section.position_heading, math.radians(message.hdg / 100.0))
         elif kind == "SERVO_OUTPUT_RAW" and section.rudder.feedback == "servo_output_raw":
             self._rudder(self._servo_pwm(message))
         elif kind == "ACTUATOR_OUTPUT_STATUS" and section.rudder.feedback == "actuator_output_status":

@@ -13,6 +13,9 @@ Magnetic headings: the "magnetic" key is the compass heading, corrected by the d
 deviation card and variation (daemon/sources.py). With `corrections = "frame"` on a source, the
 frame's own deviation and variation are applied here instead (the daemon's card must then be
 zero); a frame missing them then gives an invalid reading.
+
+A heading or bearing outside canboat's field range [0, 2π] (one bit of slack) gives no reading and
+is counted `out_of_range`: wrapping it would turn a corrupt frame into a believable wrong heading.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from minorsky.drivers.base import RawReading, ReadingSink
+from minorsky.drivers.loop_guard import RejectLog
 from minorsky.drivers.n2k import codec
 from minorsky.drivers.n2k.frames import CanId
 from minorsky.drivers.n2k.node import Node
@@ -32,6 +36,7 @@ from minorsky.drivers.n2k.node import Node
 log = logging.getLogger(__name__)
 
 TWO_PI = 2.0 * math.pi
+ANGLE_SLACK = 1e-4     # one bit of 127250's heading / 129284's bearing: 2π itself rounds to 6.2832
 REFERENCE_CODES = {"true": 0, "magnetic": 1}   # canboat DIRECTION_REFERENCE
 NAVIGATION_TERMINATED_YES = 1
 GOOD_XTE_MODES = (0, 1)                        # canboat RESIDUAL_MODE: Autonomous, Differential enhanced
@@ -47,10 +52,22 @@ class SourceMapping:
     corrections: str = "daemon"      # 127250 magnetic: "daemon" (card in the mapper) or "frame"
 
 
+class OutOfRange(ValueError):
+    """A field decoded to a value its PGN does not allow: no reading (counted out_of_range)."""
+
+
+def _direction(value: float, what: str) -> float:
+    """A 0…2π field as a heading in [0, 2π); OutOfRange beyond the field's range."""
+    if not (-ANGLE_SLACK <= value <= TWO_PI + ANGLE_SLACK):   # also NaN
+        raise OutOfRange(f"{what} {value!r} rad outside [0, 2π]")
+    return value % TWO_PI
+
+
 def _heading_value(fields: dict, mapping: SourceMapping) -> tuple[float, bool] | None:
     heading = fields.get("heading")
     if heading is None:
         return None
+    heading = _direction(heading, "heading")
     if fields.get("reference") != REFERENCE_CODES["magnetic"] or mapping.corrections == "daemon":
         return heading % TWO_PI, True
     deviation, variation = fields.get("deviation"), fields.get("variation")
@@ -77,7 +94,7 @@ def value_of(pgn: int, fields: dict, mapping: SourceMapping) -> tuple[float, boo
         return xte, valid
     if pgn == 129284:
         bearing = fields.get("bearingPositionToDestinationWaypoint")
-        return None if bearing is None else (bearing % TWO_PI, True)
+        return None if bearing is None else (_direction(bearing, "bearing"), True)
     return None
 
 
@@ -92,6 +109,7 @@ class N2kSources:
         self.clock = clock
         self.epoch = clock() if epoch is None else epoch
         self.counts: Counter[str] = Counter()
+        self.rejects = RejectLog(f"N2K sources {name}", log)
         self._sink: ReadingSink | None = None
         for pgn in sorted({m.pgn for m in self.mappings}):
             node.subscribe(pgn, self._on_payload)
@@ -115,7 +133,12 @@ class N2kSources:
                 reference = fields.get("courseBearingReference" if header.pgn == 129284 else "reference")
                 if reference != REFERENCE_CODES[mapping.reference]:
                     continue
-            found = value_of(header.pgn, fields, mapping)
+            try:
+                found = value_of(header.pgn, fields, mapping)
+            except OutOfRange as error:
+                self.counts["out_of_range"] += 1
+                self.rejects.rejected("out of range", f"PGN {header.pgn} from {header.source}: {error}")
+                continue
             if found is None:
                 self.counts["not_available"] += 1
                 continue
