@@ -247,6 +247,10 @@ class FlightRecorder:
             self._writer.add_attachment(create_time=0, log_time=log_time, name=name, media_type=media_type, data=blob)
         for topic, payload in header.messages:
             self._add(topic, log_time, json.dumps(payload, separators=(",", ":")).encode())
+        # The header on disk at once: a kill -9 before the first flush left a 0-byte file, which
+        # tells replay nothing (not even its run) and made a directory of one run look like two.
+        self._writer.flush()
+        os.fsync(self._stream.fileno())
         self._opened_at = _time.monotonic()
         self.stats.files += 1
         if self.single_file is None:
@@ -266,7 +270,7 @@ class FlightRecorder:
 
     def _enforce_budget(self) -> None:
         sizes: dict[Path, tuple[float, int]] = {}
-        for p in self.directory.glob("*.mcap"):
+        for p in self.directory.glob(FILE_GLOB):  # only our own files: a user's .mcap there is not ours to delete
             try:
                 st = p.stat()
             except FileNotFoundError:
@@ -295,10 +299,14 @@ class FlightRecorder:
             self.on_error(reason)
 
 
+FILE_PREFIX, FILE_SUFFIX = "minorsky-", ".mcap"
+FILE_GLOB = f"{FILE_PREFIX}*{FILE_SUFFIX}"  # minorsky-YYYYmmdd-HHMMSS-N.mcap, the recorder's own files
+
+
 def _name_key(path: Path) -> tuple[str, int]:
     # minorsky-STAMP-N: order N numerically so file 10 is newer than file 9 of the same second
     stem, _, seq = path.stem.rpartition("-")
     return (stem, int(seq)) if seq.isdigit() else (path.stem, -1)
 
 
-__all__ = ["FileHeader", "FlightRecorder", "RecorderStats", "read_messages"]
+__all__ = ["FILE_GLOB", "FileHeader", "FlightRecorder", "RecorderStats", "read_messages"]

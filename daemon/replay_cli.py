@@ -44,7 +44,9 @@ def _selection(args: argparse.Namespace) -> Any:
 
 def _incomplete(recording: Any) -> list[str]:
     """What the recording lacks, in words (empty: nothing known to be missing)."""
-    notes = [f"{file.name} ends short of its footer (cut by a crash, or still being written)"
+    notes = [f"{file.name} holds nothing: it ends before its header (cut by a crash as it was started), skipped"
+             if file in recording.headerless else
+             f"{file.name} ends short of its footer (cut by a crash, or still being written)"
              for file in recording.truncated]
     if recording.missing_ticks:
         notes.append(f"{recording.missing_ticks} ticks of the run are missing (dropped or lost)")

@@ -20,7 +20,7 @@ from typing import Any
 from mcap.exceptions import McapError
 from zstandard import ZstdError
 
-from minorsky.daemon.recorder import _name_key
+from minorsky.daemon.recorder import FILE_GLOB, _name_key
 from minorsky.daemon.recording import RecordedSetup, load_schema
 from minorsky.daemon.recording_file import ReadStatus, read_header, read_messages
 from minorsky.daemon.recording_readings import DecodedTick, decode_batch
@@ -62,14 +62,17 @@ class Recording:
     truncated: list[Path] = field(default_factory=list)  # files that end short of their footer
     missing_ticks: int = 0      # ticks of the run inside the selection the recording does not hold
     from_start: bool = True     # the selection starts at the run's first tick (else replay starts cold)
+    headerless: list[Path] = field(default_factory=list)  # files cut before their header: skipped (also truncated)
 
 
 def recording_files(path: Path) -> list[Path]:
-    """One file, or every `*.mcap` of a directory (a rotated recording) in recording order."""
+    """One file, or every recorder file (`minorsky-*.mcap`) of a directory (a rotated recording) in
+    recording order; other .mcap files there (a `replay --out`, another tool's) are not part of it."""
     if path.is_dir():
-        files = sorted(path.glob("*.mcap"), key=_name_key)
+        files = sorted(path.glob(FILE_GLOB), key=_name_key)
         if not files:
-            raise ReplayError(f"{path}: no *.mcap files in this directory")
+            others = " (other .mcap files there: give one of them as FILE)" if any(path.glob("*.mcap")) else ""
+            raise ReplayError(f"{path}: no {FILE_GLOB} recording files in this directory{others}")
         return files
     if not path.is_file():
         raise ReplayError(f"{path}: no such file")
@@ -86,27 +89,50 @@ def _bad(file: Path, err: BaseException) -> ReplayError:
     return ReplayError(f"{file}: not a readable minorsky recording ({type(err).__name__}: {err})")
 
 
-def _runs(files: list[Path]) -> dict[str, list[Path]]:
+def _runs(files: list[Path]) -> tuple[dict[str, list[Path]], list[Path]]:
+    """The files by run id, and the files cut before their header was complete (a crash right after
+    the file was opened): they hold nothing to replay, and no run id to count as a run of their own."""
     runs: dict[str, list[Path]] = {}
+    headerless: list[Path] = []
     for file in files:
         try:
             header = read_header(file)
         except _BAD_FILE_ERRORS as err:
             raise _bad(file, err) from None
+        if "minorsky" not in header.metadata and _cut_short(file):
+            log.info("%s: cut before its header (a crash as the file was started): skipped", file)
+            headerless.append(file)
+            continue
         runs.setdefault(header.metadata.get("minorsky", {}).get("run", ""), []).append(file)
-    return runs
+    return runs, headerless
 
 
-def _select_run(path: Path, files: list[Path], selection: Selection) -> list[Path]:
-    runs = _runs(files)
+def _cut_short(file: Path) -> bool:
+    """Whether the file stops short of its footer (read through; only asked of a file without our header)."""
+    status = ReadStatus()
+    try:
+        for _ in read_messages(file, status):
+            pass
+    except _BAD_FILE_ERRORS as err:
+        raise _bad(file, err) from None
+    return status.truncated
+
+
+def _select_run(path: Path, files: list[Path], selection: Selection) -> tuple[list[Path], list[Path]]:
+    """The files of the one run to load, and the headerless files skipped."""
+    runs, headerless = _runs(files)
+    if not runs:
+        raise ReplayError(f"{path}: nothing to replay: {', '.join(f.name for f in headerless)} "
+                          f"{'ends' if len(headerless) == 1 else 'end'} before the recording header "
+                          "(cut by a crash as the file was started)")
     if selection.run is not None:
         if selection.run not in runs:
             raise ReplayError(f"{path}: no run {selection.run!r}; runs: {_list(runs)}")
-        return runs[selection.run]
+        return runs[selection.run], headerless
     if len(runs) > 1:
         raise ReplayError(f"{path} holds {len(runs)} runs (tick times restart with each): choose one with "
                           f"--run ID; runs: {_list(runs)}")
-    return files
+    return next(iter(runs.values())), headerless
 
 
 def _list(runs: dict[str, list[Path]]) -> str:
@@ -121,6 +147,7 @@ class _Loader:
         self.commands: dict[float, list[dict[str, Any]]] = {}
         self.topics: dict[str, list[dict[str, Any]]] = {"state": [], "alarms": [], "truth": [], "mode": []}
         self.truncated: list[Path] = []
+        self.headerless: list[Path] = []
 
     def file(self, file: Path) -> None:
         status = ReadStatus()
@@ -186,13 +213,16 @@ class _Loader:
         missing = sum(max(0, b - a - 1) for a, b in zip(numbers, numbers[1:]))
         return Recording(in_force[-1], self.ticks, self.commands, self.topics["state"], self.topics["alarms"],
                          self.topics["truth"], self.topics["mode"], self.truncated, missing,
-                         from_start=not numbers or numbers[0] == 0)
+                         from_start=not numbers or numbers[0] == 0, headerless=self.headerless)
 
 
 def load_recording(path: Path, selection: Selection | None = None) -> Recording:
     """Raises ReplayError, naming the file, for anything that is not one replayable recording."""
     selection = selection or Selection()
     loader = _Loader(path, selection)
-    for file in _select_run(path, recording_files(path), selection):
+    files, headerless = _select_run(path, recording_files(path), selection)
+    loader.truncated.extend(headerless)  # cut files, like the others; said apart in what replay prints
+    loader.headerless.extend(headerless)
+    for file in files:
         loader.file(file)
     return loader.recording()
