@@ -8,10 +8,12 @@ footer-less file up to its last complete record.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import os
 import queue
+import shutil
 import threading
 import time as _time
 from dataclasses import dataclass, field
@@ -93,6 +95,7 @@ class FlightRecorder:
         self._channels: dict[str, int] = {}
         self._opened_at = 0.0
         self._seq = 0
+        self._last_log_time = 0
         self._thread = threading.Thread(target=self._run, name="flight-recorder", daemon=True)
         self._thread.start()
 
@@ -194,6 +197,7 @@ class FlightRecorder:
             self._header = item.header
             return
         topic, log_time, data = item
+        self._last_log_time = log_time
         if self._writer is None or self._due_rotation():
             self._rotate(log_time)
         self._add(topic, log_time, data)
@@ -221,18 +225,82 @@ class FlightRecorder:
         if self._writer is not None and self._stream is not None:
             self._writer.flush()  # closes the open chunk and flushes Python's buffer
             os.fsync(self._stream.fileno())
+            # fsync succeeds on a file whose directory was removed: without this check everything
+            # up to the next rotation (an hour) would go to an unlinked inode, with no error.
+            gone = self._whereabouts()
+            if gone is not None:
+                self._file_lost(gone)
+
+    def _whereabouts(self) -> str | None:
+        """None while the open file is still `current_path`; else what became of it."""
+        assert self._stream is not None and self.current_path is not None
+        opened = os.fstat(self._stream.fileno())
+        if opened.st_nlink == 0:
+            return "removed"
+        try:
+            named = os.stat(self.current_path)
+        except (FileNotFoundError, NotADirectoryError):
+            return "moved"  # still linked, elsewhere: the directory was renamed or the file moved
+        if (named.st_dev, named.st_ino) != (opened.st_dev, opened.st_ino):
+            return "moved"
+        return None
+
+    def _file_lost(self, gone: str) -> None:
+        """The open file left the directory: finish it (footer), copy it back if it was removed
+        (the open descriptor still holds all of it), raise the alarm and go on in a new file."""
+        assert self._writer is not None and self._stream is not None and self.current_path is not None
+        lost = self.current_path
+        writer, stream = self._writer, self._stream
+        self._writer, self._stream = None, None
+        rescued: Path | None = None
+        try:
+            writer.finish()
+            stream.flush()
+            if gone == "removed":
+                rescued = self._rescue(stream.fileno(), lost)
+        finally:
+            stream.close()
+        if gone == "removed":
+            kept = f"what it held is copied back to {rescued}" if rescued else "what it held is lost"
+        else:
+            kept = "it was moved away whole and finished where it is now"
+        reason = f"recording file {lost} was {gone} while recording (directory {self.directory}); {kept}"
+        if self.single_file is not None:
+            # One file only (sim --record): a new file at that path would replace the copy; stop.
+            raise OSError(errno.ENOENT, reason)
+        log.error("flight recorder: %s; recording goes on in a new file", reason)
+        if self.on_error is not None:
+            self.on_error(reason)
+        self._rotate(self._last_log_time)  # at once: the directory is back before the next flush
+
+    def _rescue(self, fd: int, lost: Path) -> Path | None:
+        """Copy an unlinked file's bytes (through /proc, Linux) back under its name, or a new one."""
+        directory = lost.parent
+        directory.mkdir(parents=True, exist_ok=True)
+        target = lost if not lost.exists() else self._new_path()
+        try:
+            with open(f"/proc/self/fd/{fd}", "rb") as source, _open_stream(target) as copy:
+                shutil.copyfileobj(source, copy)
+                copy.flush()
+                os.fsync(copy.fileno())
+        except FileNotFoundError:  # no /proc: the bytes cannot be reached any more
+            log.error("flight recorder: cannot read back the removed %s (no /proc/self/fd)", lost)
+            return None
+        self.stats.files += 1
+        return target
+
+    def _new_path(self) -> Path:
+        stamp = _time.strftime("%Y%m%d-%H%M%S", _time.gmtime())
+        while True:
+            path = self.directory / f"{FILE_PREFIX}{stamp}-{self._seq}{FILE_SUFFIX}"
+            self._seq += 1
+            if not path.exists():
+                return path
 
     def _rotate(self, log_time: int) -> None:
         self._finish()
         self.directory.mkdir(parents=True, exist_ok=True)
-        stamp = _time.strftime("%Y%m%d-%H%M%S", _time.gmtime())
-        while self.single_file is None:
-            path = self.directory / f"minorsky-{stamp}-{self._seq}.mcap"
-            self._seq += 1
-            if not path.exists():
-                break
-        if self.single_file is not None:
-            path = self.single_file
+        path = self.single_file if self.single_file is not None else self._new_path()
         self._stream = _open_stream(path) if self.single_file is None else open(path, "wb")  # sim: replace
         self.current_path = path
         # Small files need small chunks, or the size check (which sees only closed chunks) overshoots.
