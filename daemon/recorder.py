@@ -178,10 +178,15 @@ class FlightRecorder:
                     next_flush = _time.monotonic() + self.flush_interval_s
         except (OSError, McapError, ValueError) as err:
             # ValueError: e.g. write to a file already closed under us. Stop, keep steering.
-            self._fail(f"cannot write {self.current_path}: {err}")
+            self._fail(f"cannot write {self._target()}: {err}")
         except Exception as err:  # noqa: BLE001 — the thread boundary: any bug stops recording, loudly
             log.exception("flight recorder writer failed")
-            self._fail(f"writer failed on {self.current_path}: {err!r}")
+            self._fail(f"writer failed on {self._target()}: {err!r}")
+
+    def _target(self) -> Path:
+        """What an error names: the open file, else the one file of `single_file`, else the directory
+        (the first file could not be opened, e.g. the directory cannot be created)."""
+        return self.current_path or self.single_file or self.directory
 
     def _drain(self) -> None:
         while True:

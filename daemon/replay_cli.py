@@ -3,7 +3,8 @@
 FILE may be one recording file or a directory of rotated files (`/var/lib/minorsky/log`).
 Exit codes: 0 reproduced (or, with --config or from mid-run, compared); 1 the replay does not
 reproduce the recording; 2 bad input (no such file, not a minorsky recording, an unknown format,
-several runs and no --run, a reload in the selection, a selection over the bound, an unwritable --out).
+several runs and no --run, a reload in the selection, a selection over the bound, an unwritable --out,
+no state messages to check against).
 """
 
 from __future__ import annotations
@@ -71,12 +72,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.out:
         error = _write_states(Path(args.out), recording, result.states)
         if error is not None:
-            print(f"minorsky replay: cannot write {args.out}: {error}", file=sys.stderr)
+            print(f"minorsky replay: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
     code_matches = recording.setup.code == code_digest() if recording.setup.code else None
     reproduced = comparison.exact and result.command_mismatches == 0
     # With another config, or from the middle of a run, a difference is the answer, not a failure.
     comparing = other is not None or not recording.from_start
+    # Without a `state` channel (filtered out, say) there is nothing to check: not "0 states differ".
+    stateless = not recording.states
     notes = _incomplete(recording)
     if args.json:
         print(json.dumps({"ticks": len(recording.ticks), "compared": comparison.compared,
@@ -87,9 +90,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
                           "command_mismatches": result.command_mismatches, "run": recording.setup.run,
                           "code_matches": code_matches, "from_start": recording.from_start,
                           "truncated_files": [str(f) for f in recording.truncated],
-                          "missing_ticks": recording.missing_ticks,
+                          "headerless_files": [str(f) for f in recording.headerless],
+                          "missing_ticks": recording.missing_ticks, "recorded_states": len(recording.states),
                           "recorded": comparison.recorded, "replayed": comparison.replayed}))
-        return EXIT_OK if comparing or reproduced else EXIT_FAILED
+        if comparing:
+            return EXIT_OK
+        return EXIT_BAD_INPUT if stateless else EXIT_OK if reproduced else EXIT_FAILED
     console = Console()
     console.print(f"{args.file}: {len(recording.ticks)} ticks replayed ({recording.setup.origin} recording, "
                   f"{recording.ticks[-1].time - recording.ticks[0].time:.1f} s); "
@@ -99,6 +105,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
                       "the replay need not reproduce it.[/yellow]")
     for note in notes:
         console.print(f"[yellow]Incomplete: {note}.[/yellow]")
+    if stateless:
+        console.print("[yellow]The recording holds no state messages (no `state` channel: filtered out?), "
+                      + ("so its column of the table is empty.[/yellow]" if comparing
+                         else "so there is nothing to check the replay against.[/yellow]"))
+        if not comparing:
+            return EXIT_BAD_INPUT
     if not comparing:
         if reproduced:
             console.print("[green]Reproduced bit for bit: every recorded estimate and order is identical"
@@ -124,7 +136,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _write_states(out: Path, recording: Any, states: list[dict[str, Any]]) -> str | None:
-    """Every tick's replayed state (the daemon records it only now and then) for Foxglove; the error, if any."""
+    """Every tick's replayed state (the daemon records it only now and then) for Foxglove; the error
+    (naming the file), if any."""
     from minorsky.daemon.recorder import FlightRecorder
     from minorsky.daemon.recording import file_header, load_schema
 
@@ -139,7 +152,7 @@ def _write_states(out: Path, recording: Any, states: list[dict[str, Any]]) -> st
             recorder.record(topic, message["time"], message)
     recorder.close(timeout=60.0)
     if recorder.error is None and recorder.stats.written < recorder.stats.recorded:
-        return "the writer did not finish in 60 s"
+        return f"cannot write {out}: the writer did not finish in 60 s"
     return recorder.error
 
 
