@@ -78,7 +78,8 @@ CAPTURES = [
     # HDM: magnetic heading
     Capture("$04HDM,186.5,M*2C", "Merrimac-n2kd", (("magnetic_heading", deg(186.5), True),)),
     # HDG: sensor, deviation E/W, variation E/W
-    Capture("$24HDG,182.1,00.0,E,00.0,E*45", "Merrimac-n2kd", (("true_heading", deg(182.1 + 0.0 + 0.0), True),)),
+    Capture("$24HDG,182.1,00.0,E,00.0,E*45", "Merrimac-n2kd", (("true_heading", deg(182.1 + 0.0 + 0.0), True),
+                                                                ("compass_heading", deg(182.1), True))),
     Capture("$SDHDG,181.7,,,0.6,E*3C", "Merrimac-GoFree", (("compass_heading", deg(181.7), True),)),
     # RSA: starboard (single) angle, status, port angle, status; "-" = port
     Capture("$IIRSA,10.5,A,,V*4D", "SK-RSA", (("rudder_angle", math.radians(10.5), True),)),

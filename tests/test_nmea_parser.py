@@ -114,13 +114,15 @@ def test_hdm_and_raw_hdg_are_compass_for_the_daemon_to_correct() -> None:
 
 
 def test_hdg_deviation_and_variation_are_applied_east_positive() -> None:
-    [q] = decode(parse_sentence(with_checksum("HCHDG,100.0,2.0,W,5.0,E")))
+    q, sensor = decode(parse_sentence(with_checksum("HCHDG,100.0,2.0,W,5.0,E")))
     assert q.name == "true_heading"
     assert q.value == pytest.approx(math.radians(100.0 - 2.0 + 5.0))
-    [q] = decode(parse_sentence(with_checksum("HCHDG,1.0,2.0,W,5.0,W")))
+    assert sensor.name == "compass_heading" and sensor.value == pytest.approx(math.radians(100.0))
+    q, _ = decode(parse_sentence(with_checksum("HCHDG,1.0,2.0,W,5.0,W")))
     assert q.value == pytest.approx(math.radians(360.0 + 1.0 - 2.0 - 5.0))
-    [q] = decode(parse_sentence(with_checksum("HCHDG,100.0,3.0,E,,")))
+    q, sensor = decode(parse_sentence(with_checksum("HCHDG,100.0,3.0,E,,")))
     assert q.name == "magnetic_heading" and q.value == pytest.approx(math.radians(103.0))
+    assert sensor.name == "compass_heading" and sensor.value == pytest.approx(math.radians(100.0))
 
 
 def test_rot_sign_units_and_status() -> None:

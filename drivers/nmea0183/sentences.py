@@ -90,16 +90,19 @@ def _signed_east(s: Sentence, index: int, what: str) -> float | None:
 def _hdg(s: Sentence) -> list[Quantity]:
     # $--HDG,x.x,x.x,a,x.x,a  sensor heading, deviation E/W, variation E/W.
     # magnetic = sensor + deviation (E +), true = magnetic + variation (E +): applied here when
-    # the sentence carries them, so the quantity names what the value has become.
+    # the sentence carries them, so the primary quantity names what the value has become. The
+    # sensor heading itself always follows as `compass_heading` (what the daemon's "magnetic"
+    # key takes: the daemon applies its own card and variation, which must not be applied twice).
     sensor = _heading(_number(s, 0, "sensor heading"), s)
     deviation = _signed_east(s, 1, "deviation")
     variation = _signed_east(s, 3, "variation")
+    compass = Quantity("compass_heading", sensor, True)
     if deviation is None:
-        return [Quantity("compass_heading", sensor, True)]
+        return [compass]
     magnetic = (sensor + deviation) % (2.0 * math.pi)
     if variation is None:
-        return [Quantity("magnetic_heading", magnetic, True)]
-    return [Quantity("true_heading", (magnetic + variation) % (2.0 * math.pi), True)]
+        return [Quantity("magnetic_heading", magnetic, True), compass]
+    return [Quantity("true_heading", (magnetic + variation) % (2.0 * math.pi), True), compass]
 
 
 def _rot(s: Sentence) -> list[Quantity]:

@@ -4,6 +4,11 @@ The mapping says which sentence feeds which reading key (DESIGN.md's keys): "ROT
 publishes ROT's primary quantity; "APB.bearing_to_waypoint" → "bearing_to_waypoint" names one
 quantity of a sentence with several. Every reading is stamped on the daemon's clock when its
 line completed. Whatever goes wrong with a sentence is counted in `stats` by reason, never raised.
+
+The "magnetic" key is the compass card reading, corrected by the daemon's deviation card and
+variation: from HDG it takes only `compass_heading`, the uncorrected sensor heading (the default
+mapping names it). HDG's corrected quantities mapped to "magnetic" would be corrected twice:
+they are not published (counted `unmapped`, a warning once per source).
 """
 
 from __future__ import annotations
@@ -26,12 +31,14 @@ log = logging.getLogger(__name__)
 
 READ_TIMEOUT_S = 0.1  # bounds how long stop() waits for the thread
 DEFAULT_MAPPING: dict[str, str] = {
-    "HDT": "gyrocompass", "THS": "gyrocompass", "HDM": "magnetic", "HDG": "magnetic",
+    "HDT": "gyrocompass", "THS": "gyrocompass", "HDM": "magnetic", "HDG.compass_heading": "magnetic",
     "ROT": "rate_gyro", "RSA": "rudder_angle", "MNRB": "radio_bearing",
     "APB": "cross_track_error", "APB.bearing_to_waypoint": "bearing_to_waypoint",
     "XTE": "cross_track_error",
     "RMB": "cross_track_error", "RMB.bearing_to_waypoint": "bearing_to_waypoint",
 }
+# Quantities already corrected by the sentence's own deviation/variation: never the "magnetic" key.
+CORRECTED_HEADINGS = {"HDG": frozenset({"magnetic_heading", "true_heading"})}
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +81,7 @@ class Nmea0183Source:
         self._reader = LineReader(self._counts)
         self._lock = threading.Lock()
         self._worker = WorkerThread(self._run, f"nmea-{name}", logger=log)
+        self._warned_corrected: set[str] = set()   # "HDG.true_heading": warned once already
 
     @property
     def stats(self) -> dict[str, int]:
@@ -100,12 +108,30 @@ class Nmea0183Source:
             key = self.mapping.get(f"{sentence.formatter}.{quantity.name}")
             if key is None and index == 0:
                 key = self.mapping.get(sentence.formatter)
+            if key == "magnetic" and quantity.name in CORRECTED_HEADINGS.get(sentence.formatter, ()):
+                self._refuse_corrected(f"{sentence.formatter}.{quantity.name}")
+                continue
+            if key == "magnetic" and sentence.formatter in CORRECTED_HEADINGS and len(quantities) > 1 \
+                    and sentence.formatter not in self._warned_corrected:
+                # The sensor heading goes out; the sentence's own deviation does not: say so once.
+                self._warned_corrected.add(sentence.formatter)
+                log.info("%s: %s carries its own deviation, not applied: the daemon's deviation card and "
+                         "variation correct the sensor heading", self.name, sentence.formatter)
             if key is not None:
                 out.append(RawReading(key, quantity.value, stamp, quantity.valid))
         if not out:
             self._counts["unmapped"] += 1
         self._counts["readings"] += len(out)
         return out
+
+    def _refuse_corrected(self, what: str) -> None:
+        if what in self._warned_corrected:
+            return
+        self._warned_corrected.add(what)
+        formatter = what.split(".")[0]
+        log.warning("%s: %s is not published as 'magnetic': the sentence has already applied its deviation "
+                    "and/or variation, and the daemon would apply its own again; map %s.compass_heading "
+                    "(the sensor heading) to 'magnetic'", self.name, what, formatter)
 
     def feed(self, data: bytes, stamp: float, end_of_message: bool = False) -> list[RawReading]:
         with self._lock:
