@@ -13,7 +13,7 @@ import pytest
 
 from minorsky.drivers.base import RawReading
 from minorsky.drivers.n2k import codec
-from minorsky.drivers.n2k.frames import CanId
+from minorsky.drivers.n2k.frames import CanId, FastPacketAssembler, fast_packet_frames
 from minorsky.drivers.n2k.gear import DIRECTION_NO_ORDER, CanSteeringGear, GearSettings
 from minorsky.drivers.n2k.sources import N2kSources, SourceMapping
 
@@ -156,3 +156,25 @@ def test_a_bearing_beyond_two_pi_gives_no_reading() -> None:
     bad = good[:offset] + struct.pack("<H", 65000) + good[offset + 2:]
     assert sources.readings_from(CanId(2, 129284, 7, 255), bad, 1.0) == []
     assert sources.counts["out_of_range"] == 1
+
+
+# --- fast packets with a truncated frame -----------------------------------------------------------
+@pytest.mark.parametrize("cut", [0, 1])
+def test_a_fast_packet_with_a_short_frame_before_the_last_is_dropped(cut: int) -> None:
+    payload = bytes(range(1, 17))           # 6 + 7 + 3: the last frame has 4 pad bytes
+    frames = fast_packet_frames(payload, 0)
+    frames[cut] = frames[cut][:5]           # truncated: the pad could make up the length
+    assembler = FastPacketAssembler()
+    assert [assembler.push(1, 130000, f) for f in frames] == [None, None, None]
+    assert assembler.counts["short_frame"] == 1 and assembler.counts["completed"] == 0
+    # The next message from the same sender is whole again.
+    assert [assembler.push(1, 130000, f) for f in fast_packet_frames(payload, 1)][-1] == payload
+
+
+def test_a_short_last_frame_completes_a_fast_packet() -> None:
+    payload = bytes(range(1, 17))
+    frames = fast_packet_frames(payload, 0)
+    frames[-1] = frames[-1][:4]             # 3 data bytes, no padding: still the whole message
+    assembler = FastPacketAssembler()
+    assert [assembler.push(1, 130000, f) for f in frames][-1] == payload
+    assert assembler.counts["short_frame"] == 0

@@ -87,7 +87,8 @@ class FastPacketAssembler:
 
     `counts`: "completed", and drops by reason — "out_of_order" (an unexpected frame index or
     sequence), "orphan" (a continuation with no start), "interrupted" (a new start before the
-    last message ended), "bad_length" (length 0 or > 223), "short_frame" (under 2 bytes).
+    last message ended), "bad_length" (length 0 or > 223), "short_frame" (under 2 bytes, or
+    under 8 bytes and not the last frame of its message: the bytes after it would be shifted).
     """
 
     def __init__(self, counts: Counter[str] | None = None) -> None:
@@ -127,4 +128,9 @@ class FastPacketAssembler:
             del self._partial[key]
             self.counts["completed"] += 1
             return bytes(partial.data[:partial.length])
+        if len(frame) < 8:
+            # Only the last frame may be short; a truncated middle one would shift every later
+            # byte, and the last frame's padding could make up the length with wrong bytes.
+            del self._partial[key]
+            self.counts["short_frame"] += 1
         return None
