@@ -94,6 +94,12 @@ class ClosedLoop:
         self.engaged = False
         self._reference_engaged = False
         self.set_heading_value = None
+        self._pending_heading = None
+
+    @property
+    def pending_heading(self) -> tuple[float, str | None] | None:
+        """A course change commanded since the last tick, (heading rad, direction), not yet taken."""
+        return self._pending_heading
 
     def reference_target(self) -> float | None:
         return self.set_heading_value

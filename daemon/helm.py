@@ -96,7 +96,7 @@ def carry_out(daemon: Daemon, request: dict[str, Any]) -> dict[str, Any]:
         direction = request.get("direction")
         if direction not in (None, "shortest", "starboard", "port"):
             raise CommandError(f'"direction" must be "shortest", "starboard" or "port", not {direction!r}')
-        pending = loop._pending_heading  # a target commanded since the last tick, which the tick has not taken yet
+        pending = loop.pending_heading  # a target commanded since the last tick, which the tick has not taken yet
         if name == "heading":
             target = math.radians(value)
         else:
@@ -164,7 +164,7 @@ def commanded_heading(loop: ClosedLoop) -> float | None:
     """The set heading as commanded: one given since the last tick, else the loop's (rad)."""
     if loop.set_heading_value is None:
         return None  # not engaged: a leftover pending target does not apply
-    pending = loop._pending_heading  # ClosedLoop takes it into set_heading_value on its next engaged tick
+    pending = loop.pending_heading  # ClosedLoop takes it into set_heading_value on its next engaged tick
     return loop.set_heading_value if pending is None else pending[0]
 
 

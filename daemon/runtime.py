@@ -231,9 +231,9 @@ class Daemon:
         """The watchdog alarm: a stuck loop cannot raise its own, so this thread does.
 
         (systemd restarts the daemon too, since the loop's WATCHDOG pings stop.)"""
-        timeout = self.supervisor.alarms.limits.watchdog_timeout
         stalled_since: float | None = None
         while not self._stop_requested:
+            timeout = self.supervisor.alarms.limits.watchdog_timeout  # a reload may change it
             time.sleep(min(0.25, timeout / 4))
             now = self.clock()
             silent = now - self.last_tick_end
