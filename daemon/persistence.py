@@ -41,17 +41,49 @@ def save_learned(state_dir: Path, values: dict[str, float]) -> None:
         os.close(directory)
 
 
+# What a learned value may be and still be believed (rad/s): a rate gyro's bias is a fraction of a
+# degree per second; 0.5 rad/s (29°/s) in the file would have the estimator see a turn that is not there.
+PLAUSIBLE = {"gyro_bias": 0.1}
+
+
 def load_learned(state_dir: Path) -> dict[str, float]:
-    """The learned values, or {} when there are none or the file is unusable (logged, not fatal)."""
+    """The learned values, or {} when there are none or the file is unusable (logged, not fatal).
+
+    A start-up must never fail on this file: whatever is in it (a flipped bit, a hand edit) is
+    either a plausible number or left out with a warning naming the file."""
     path = state_dir / STATE_FILE
     try:
         data: Any = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         return {}
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+    # ValueError: bad JSON, bad UTF-8, an integer of more than 4300 digits; RecursionError: [[[[...
+    except (OSError, ValueError, RecursionError) as err:
         log.warning("%s: cannot read learned values (%s); starting without them", path, err)
         return {}
     if not isinstance(data, dict) or data.get("version") != VERSION or not isinstance(data.get("values"), dict):
         log.warning("%s: not a version-%d learned-values file; starting without them", path, VERSION)
         return {}
-    return {k: float(v) for k, v in data["values"].items() if isinstance(v, (int, float)) and math.isfinite(v)}
+    learned: dict[str, float] = {}
+    for key, raw in data["values"].items():
+        value = _number(raw)
+        limit = PLAUSIBLE.get(key, math.inf)
+        if value is None or not abs(value) <= limit:
+            shown = json.dumps(raw)
+            shown = shown if len(shown) <= 40 else f"{shown[:37]}... ({len(shown)} characters)"
+            log.warning("%s: learned %s = %s is %s; starting without it", path, key, shown,
+                        "not a finite number" if value is None else f"implausible (|value| > {limit:g})")
+            continue
+        learned[key] = value
+    return learned
+
+
+def _number(raw: Any) -> float | None:
+    """A finite float from JSON, or None: not true/false (a bool is an int in Python), not an
+    integer too large for a float, not NaN or infinity."""
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        return None
+    try:
+        value = float(raw)
+    except OverflowError:
+        return None
+    return value if math.isfinite(value) else None
