@@ -65,6 +65,30 @@ def _load(args: argparse.Namespace, overrides: dict[str, Any] | None = None) -> 
     return path, config, load_vessel(profile_path)
 
 
+def output_problem(path: Path) -> str | None:
+    """Why `path` cannot be written, or None. Asked before a run so that an output that cannot be
+    written is said at once, not after the run (whose result would be lost). Opened for append, so
+    an existing file is left as it is; a file this created is removed again."""
+    existed = path.exists()
+    try:
+        with open(path, "ab"):
+            pass
+    except OSError as err:
+        return err.strerror or str(err)
+    if not existed:
+        path.unlink(missing_ok=True)
+    return None
+
+
+def _unwritable(command: str, outputs: list[str | None]) -> bool:
+    """Print "cannot write PATH: reason" for the first output that cannot be written."""
+    for given in outputs:
+        if given is not None and (reason := output_problem(Path(given))) is not None:
+            print(f"minorsky {command}: cannot write {given}: {reason}", file=sys.stderr)
+            return True
+    return False
+
+
 def _margins_table(title: str, margins: HurwitzMargins) -> Table:
     table = Table(title=title)
     table.add_column("condition")
@@ -195,6 +219,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
               "give --vessel FILE (system identification does not exist yet)", file=sys.stderr)
         return EXIT_BAD_INPUT
     _, config, profile = _load(args, overrides)
+    if _unwritable("sim", [args.summary, args.plot]):
+        return EXIT_BAD_INPUT
     spec = simulation.SimRun(config=config, profile=profile, law=args.controller or config.control.law,
                              plant_file=Path(args.plant) if args.plant else None,
                              record=Path(args.record) if args.record else None)
@@ -220,13 +246,22 @@ def cmd_sim(args: argparse.Namespace) -> int:
         print(f"minorsky sim: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     Console().print(_summary_table(result.summary))
+    written = EXIT_OK
     if args.summary:
-        Path(args.summary).write_text(json.dumps(_json_safe(result.summary), indent=2) + "\n", encoding="utf-8")
+        try:
+            Path(args.summary).write_text(json.dumps(_json_safe(result.summary), indent=2) + "\n", encoding="utf-8")
+        except OSError as err:  # writable before the run, not now (a full disk): the table above has it
+            print(f"minorsky sim: cannot write {args.summary}: {err.strerror or err}", file=sys.stderr)
+            written = EXIT_BAD_INPUT
     if args.plot:
         from minorsky.daemon.plot import plot_run
 
-        plot_run(result.trace, Path(args.plot), title=f"{profile.vessel.name}, sea state {config.sim.sea_state}")
-    return EXIT_OK
+        try:
+            plot_run(result.trace, Path(args.plot), title=f"{profile.vessel.name}, sea state {config.sim.sea_state}")
+        except OSError as err:
+            print(f"minorsky sim: cannot write {args.plot}: {err.strerror or err}", file=sys.stderr)
+            written = EXIT_BAD_INPUT
+    return written
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -57,10 +57,22 @@ def _incomplete(recording: Any) -> list[str]:
     return notes
 
 
+def _unwritable(command: str, out: str | None) -> bool:
+    """Said before the recording is loaded and replayed, which may take minutes."""
+    from minorsky.daemon.cli import output_problem
+
+    if out is None or (reason := output_problem(Path(out))) is None:
+        return False
+    print(f"minorsky {command}: cannot write {out}: {reason}", file=sys.stderr)
+    return True
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from minorsky.daemon.recording import code_digest
     from minorsky.daemon.replay import ReplayError, compare, load_recording, replay
 
+    if _unwritable("replay", args.out):
+        return EXIT_BAD_INPUT
     try:
         recording = load_recording(Path(args.file), _selection(args))
     except ReplayError as err:
@@ -160,12 +172,18 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from minorsky.daemon.recording_plot import plot_recording
     from minorsky.daemon.replay import ReplayError, load_recording
 
+    if _unwritable("plot", args.out):
+        return EXIT_BAD_INPUT
     try:
         recording = load_recording(Path(args.file), _selection(args))
     except ReplayError as err:
         print(f"minorsky plot: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    plot_recording(recording, Path(args.out), title=args.title or Path(args.file).name)
+    try:
+        plot_recording(recording, Path(args.out), title=args.title or Path(args.file).name)
+    except OSError as err:  # writable when asked above, not now (a full disk)
+        print(f"minorsky plot: cannot write {args.out}: {err.strerror or err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     return EXIT_OK
 
 
