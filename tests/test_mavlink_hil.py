@@ -140,7 +140,7 @@ def test_a_silent_flight_controller_raises_an_alarm_and_orders_stop(tmp_path: Pa
     def actions() -> None:
         wait_for(lambda: ready_to_engage(daemon), READY_S, step=0.05)
         daemon.command({"command": "engage"})
-        wait_for(lambda: "gear_link" in daemon.supervisor.active(), 15)
+        wait_for(lambda: any(e.raised and e.source == "flight_controller" for e in daemon.supervisor.events), 15)
         seen["sent_at_alarm"] = daemon.gear.sent
         time.sleep(2.0)
         seen["sent_later"] = daemon.gear.sent
@@ -150,6 +150,7 @@ def test_a_silent_flight_controller_raises_an_alarm_and_orders_stop(tmp_path: Pa
     finally:
         fc.close()
     raised = [e for e in daemon.supervisor.events if e.raised and e.alarm.value == "gear_link"]
-    assert raised and raised[0].source == "flight_controller"
+    # The unacknowledged rudder orders (1 s) are noticed before the silence (fc_timeout_s, 2 s).
+    assert [e.source for e in raised] == ["rudder_output", "flight_controller"]
     assert seen["sent_at_alarm"] > 0
     assert seen["sent_later"] == seen["sent_at_alarm"]  # not one order more while it is silent

@@ -11,6 +11,11 @@ to the RC radio, and the flight controller drops an override that is not renewed
 so a crashed daemon releases it too. `actuator` cannot: DO_SET_ACTUATOR NaN means "no change",
 and the servo holds its last position; so with `actuator` `released` stays False once we have
 ordered, and nothing pretends otherwise.
+
+With `actuator` every order is a command the flight controller answers with COMMAND_ACK (from
+its own system and component). Refusals (REFUSALS_FOR_ALARM in a row) and silence — orders
+going out and none ACCEPTED for ACK_TIMEOUT_S — report the gear-link fault, logged at ERROR; the
+next ACCEPTED ack clears it.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ log = logging.getLogger(__name__)
 
 RELEASE_REPEATS = 3          # a release is sent this many times (UDP may lose one)
 REFUSALS_FOR_ALARM = 3       # consecutive refused actuator commands before the alarm
+ACK_TIMEOUT_S = 1.0          # actuator orders sent and none ACCEPTED for this long: the FC is not taking them
 UINT16_MAX = 65535
 
 AlarmReport = Callable[[bool, str], None]   # (bad, reason) for the gear-link alarm
@@ -60,6 +66,9 @@ class MavlinkGear:
         self.releases = 0
         self.acks: dict[int, int] = {}      # COMMAND_ACK result → count, for DO_SET_ACTUATOR
         self._refusals = 0
+        self._unacked_since: float | None = None   # first actuator order sent since the last ACCEPTED ack
+        self._last_accepted: float | None = None   # clock time of the last ACCEPTED ack
+        self._ack_fault: str | None = None          # the gear-link fault reported (refusals or silence)
         self.last_send_time: float | None = None   # monotonic, of the latest order written (bench)
         self._guard = LoopGuard("MAVLink rudder sender")
         link.on("COMMAND_ACK", self._on_ack)
@@ -150,10 +159,27 @@ class MavlinkGear:
                 self.releases += 1
             return
         if order is None or not self.link_ok:
+            with self._lock:   # not ordering: silence from now on is not the FC ignoring us
+                if self._ack_fault is None:
+                    self._unacked_since = None
             return
         if self.link.send(lambda mav: self._order_message(mav, order)):
             self.sent += 1
             self.last_send_time = time.perf_counter()
+            if self.settings.method == "actuator":
+                self._check_acks(now)
+
+    def _check_acks(self, now: float) -> None:
+        with self._lock:
+            if self._unacked_since is None:
+                self._unacked_since = now
+            silent = now - self._unacked_since
+            if silent <= ACK_TIMEOUT_S or self._ack_fault is not None:
+                return
+            self._ack_fault = reason = (f"the flight controller has not acknowledged a rudder order "
+                                        f"(DO_SET_ACTUATOR) for {silent:.1f} s")
+        log.error("%s", reason)
+        self.report(True, reason)
 
     # --- messages -------------------------------------------------------------------------------
     def _order_message(self, mav: Any, angle: float) -> Any:
@@ -179,17 +205,25 @@ class MavlinkGear:
         return mav.rc_channels_override_encode(self.target[0], self.target[1], *channels)
 
     def _on_ack(self, message: Any) -> None:
-        if message.command != mavlink.MAV_CMD_DO_SET_ACTUATOR or message.get_srcSystem() != self.target[0]:
+        if message.command != mavlink.MAV_CMD_DO_SET_ACTUATOR \
+                or (message.get_srcSystem(), message.get_srcComponent()) != self.target:
             return
         result = int(message.result)
         self.acks[result] = self.acks.get(result, 0) + 1
         if result == mavlink.MAV_RESULT_ACCEPTED:
-            if self._refusals >= REFUSALS_FOR_ALARM:
-                self.report(False, "the flight controller takes rudder orders again")
+            with self._lock:
+                self._last_accepted, self._unacked_since = self.clock(), None
+                cleared, self._ack_fault = self._ack_fault is not None, None
             self._refusals = 0
+            if cleared:
+                log.info("the flight controller takes rudder orders again")
+                self.report(False, "the flight controller takes rudder orders again")
             return
         self._refusals += 1
         if self._refusals == REFUSALS_FOR_ALARM:
             name = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums["MAV_RESULT"] else str(result)
+            with self._lock:
+                first, self._ack_fault = self._ack_fault is None, f"refused ({name})"
             log.error("the flight controller refuses rudder orders: %s", name)
-            self.report(True, f"the flight controller refuses rudder orders ({name})")
+            if first:
+                self.report(True, f"the flight controller refuses rudder orders ({name})")
