@@ -87,11 +87,13 @@ class RejectLog:
             count, window = state.unlogged, now - state.since
             first = state.last_logged == -math.inf
             state.last_logged, state.unlogged = now, 0
-        text = example if isinstance(example, str) else repr(example)
-        if len(text) > EXAMPLE_CHARS:
-            text = text[:EXAMPLE_CHARS] + "…"
+        if isinstance(example, str):
+            shown = repr(example[:EXAMPLE_CHARS] + ("…" if len(example) > EXAMPLE_CHARS else ""))
+        else:   # bytes and the like: their repr, cut
+            shown = repr(example)
+            shown = shown[:EXAMPLE_CHARS] + ("…" if len(shown) > EXAMPLE_CHARS else "")
         if first:
-            self.logger.warning("%s: %d dropped (%s), last: %r", self.name, count, reason, text)
+            self.logger.warning("%s: %d dropped (%s), last: %s", self.name, count, reason, shown)
         else:
-            self.logger.warning("%s: %d dropped (%s) in %.0f s, last: %r", self.name, count, reason,
-                                window, text)
+            self.logger.warning("%s: %d dropped (%s) in %.0f s, last: %s", self.name, count, reason,
+                                window, shown)
