@@ -7,6 +7,12 @@ that is unsigned, signed with another key or replayed comes out of pymavlink as 
 before pymavlink records the stream's timestamp, so a forged packet cannot push that timestamp
 ahead and lock the real peer out. A handler that raises is logged (rate-limited); the reader
 thread, and the flight-controller watch that runs on it, go on.
+
+A read that fails (a serial adapter pulled, a TCP peer gone) closes the connection; the reader
+opens it again every REOPEN_INTERVAL_S (a replugged adapter under the same path comes back) and
+keeps calling the idle checks meanwhile. One outage is one ERROR line, then a reminder at most
+every OUTAGE_LOG_INTERVAL_S, and an INFO line when messages come again. Other corrupt input
+(BAD_DATA: a bad CRC, a cut frame) is counted and logged rate-limited per reason.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from typing import Any
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks its wire protocol at import: MAVLink 2
 from pymavlink import mavutil  # noqa: E402
 
-from minorsky.drivers.loop_guard import LoopGuard  # noqa: E402
+from minorsky.drivers.loop_guard import LoopGuard, RejectLog  # noqa: E402
 from minorsky.drivers.mavlink.signing import SAVE_INTERVAL_S, RejectCounter, TimestampStore  # noqa: E402
 from minorsky.drivers.worker import WorkerThread  # noqa: E402
 
@@ -39,6 +45,7 @@ if mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # imported before us without MAVLINK
 
 READ_TIMEOUT_S = 0.1
 REOPEN_INTERVAL_S = 2.0
+OUTAGE_LOG_INTERVAL_S = 30.0   # while the link stays down, a reminder this often (not one per attempt)
 
 Handler = Callable[[Any], None]
 SEND_ERRORS = (OSError, struct.error, ValueError)   # the write failed, or a field out of its range
@@ -74,6 +81,12 @@ class MavlinkLink:
         self._worker = WorkerThread(self._run, f"mavlink-{name}")
         self._last_save = clock()
         self._guard = LoopGuard(f"MAVLink {name}")
+        self._bad_data = RejectLog(f"MAVLink {name}", log)
+        self.reopens = 0                       # connections closed after a failed read
+        self._next_open = -float("inf")        # no open attempt before this (clock time)
+        self._outage_since: float | None = None
+        self._outage_failures = 0
+        self._outage_logged = -float("inf")
 
     # --- wiring -------------------------------------------------------------------------------
     def on(self, message_type: str, handler: Handler) -> None:
@@ -150,25 +163,58 @@ class MavlinkLink:
 
     def _step(self) -> None:
         if self._connection is None:
+            now = self.clock()
+            if now < self._next_open:
+                self._call_idle()
+                self._worker.wait(min(READ_TIMEOUT_S, self._next_open - now))
+                return
             try:
                 self.open()
             except (OSError, ValueError) as err:
-                log.error("MAVLink %s: cannot open %s: %s (retrying)", self.name, self.device, err)
+                self._next_open = self.clock() + REOPEN_INTERVAL_S
+                self._link_down(f"cannot open {self.device}: {err}")
                 self._call_idle()
-                self._worker.wait(REOPEN_INTERVAL_S)
                 return
         connection = self._connection
         if connection is None:  # stopped meanwhile
             return
         try:
             message = connection.recv_match(blocking=True, timeout=READ_TIMEOUT_S)
-        except OSError as err:  # a serial adapter pulled, a TCP peer gone: keep trying
-            log.error("MAVLink %s: read failed: %s", self.name, err)
-            self._worker.wait(READ_TIMEOUT_S)
+        except OSError as err:  # a serial adapter pulled, a TCP peer gone: close, reopen later
+            self._close_failed(connection)
+            self._link_down(f"read failed: {err}")
             message = None
         if message is not None:
+            if self._outage_since is not None:
+                log.info("MAVLink %s: receiving again after %.1f s", self.name, self.clock() - self._outage_since)
+                self._outage_since = None
             self._dispatch(connection, message)
         self._call_idle()
+
+    def _close_failed(self, connection: Any) -> None:
+        """Drop a connection whose read failed; the next open is REOPEN_INTERVAL_S away."""
+        with self._send_lock:
+            if self._connection is connection:
+                self._connection = None
+        self.reopens += 1
+        self._next_open = self.clock() + REOPEN_INTERVAL_S
+        try:
+            self._save_timestamp(connection)
+            connection.close()
+        except OSError as err:   # closing a vanished device may fail too; it is gone either way
+            log.debug("MAVLink %s: close: %s", self.name, err)
+
+    def _link_down(self, what: str) -> None:
+        """One ERROR per outage, then a reminder every OUTAGE_LOG_INTERVAL_S."""
+        now = self.clock()
+        self._outage_failures += 1
+        if self._outage_since is None:
+            self._outage_since, self._outage_failures, self._outage_logged = now, 1, now
+            log.error("MAVLink %s: %s; retrying every %.0f s", self.name, what, REOPEN_INTERVAL_S)
+        elif now - self._outage_logged >= OUTAGE_LOG_INTERVAL_S:
+            self._outage_logged = now
+            log.error("MAVLink %s: still down after %.0f s (%d failed attempts): %s", self.name,
+                      now - self._outage_since, self._outage_failures, what)
 
     def _call_idle(self) -> None:
         now = self.clock()
@@ -192,6 +238,8 @@ class MavlinkLink:
                 self.rejects.reject(reason, kind=_message_name(getattr(message, "data", b"")))
             else:
                 self.received["BAD_DATA"] += 1
+                self._bad_data.rejected(_bad_data_reason(message),
+                                        bytes(getattr(message, "data", b""))[:24].hex(" "))
             return
         self.received[kind] += 1
         for handler in self._handlers.get(kind, ()):
@@ -213,6 +261,15 @@ def _hmac_first(key: bytes, check: Callable[[bytearray, int, int], bool]) -> Cal
             return False
         return check(msgbuf, src_system, src_component)
     return checked
+
+
+def _bad_data_reason(message: Any) -> str:
+    """pymavlink's BAD_DATA reason without its per-message detail ('invalid MAVLink CRC in msgID 0 0x1234…')."""
+    reason = str(getattr(message, "reason", "")).lower()
+    for known in ("crc", "prefix", "unknown mavlink message", "bad message"):
+        if known in reason:
+            return known
+    return reason.split(" in ")[0][:40] or "bad data"
 
 
 def _message_name(data: bytes | bytearray) -> str:
