@@ -253,8 +253,12 @@ class Daemon:
                 stalled_since = None
 
     def _recording_failed(self, reason: str) -> None:
-        """From the recorder's thread: recording stops, steering does not."""
-        self.supervisor.alarms.report(AlarmId.RECORDER, None, True, f"recording stopped: {reason}")
+        """From the recorder's thread: recording stops or is interrupted; steering goes on."""
+        stopped = self.recorder is None or self.recorder.error is not None  # None: it failed while opening
+        # Not every failure stops it: a recording directory removed under it is re-made, and
+        # recording goes on in a new file (the alarm says what happened to the old one).
+        what = "recording stopped" if stopped else "recording interrupted, goes on in a new file"
+        self.supervisor.alarms.report(AlarmId.RECORDER, None, True, f"{what}: {reason}")
 
     def _record_tick(self, snapshot: TickSnapshot) -> None:
         if self.recording is None:
@@ -306,6 +310,9 @@ class Daemon:
             self.nmea_output.publish(line)
 
     def _shutdown(self) -> None:
+        self._stop_requested = True  # also ends the loop watchdog when the run ended by its duration
+        if self._stall_watch is not None:
+            self._stall_watch.join(timeout=1.0)
         try:
             self._stop_helm_and_links()
         finally:
