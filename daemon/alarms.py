@@ -2,8 +2,9 @@
 
 `AlarmMonitor.evaluate(time, inputs)` is called every control tick (and may be called by a
 supervisor for the watchdog); it returns only the changes, as events with a time and a plain
-reason with numbers. An alarm is raised once its condition has held for its delay and cleared once
-the condition has been false for `clear_delay`. Where an input is missing (None) the alarm's
+reason with numbers. An alarm is raised once its condition has held for its delay (dips of less
+than `DIP_TOLERANCE` s do not restart that delay, so a condition hovering at its limit with noise
+still raises) and cleared once the condition has been false for `clear_delay`. Where an input is missing (None) the alarm's
 state is kept as it is: no data is neither a fault nor a recovery. Heading-source and rate-gyro
 failures are kept per source (`active_events`); `active` has one event per alarm.
 """
@@ -20,6 +21,8 @@ from minorsky.estimation.angles import wrap_pi
 from minorsky.estimation.health import SourceStatus
 
 log = logging.getLogger(__name__)
+
+DIP_TOLERANCE = 1.0  # s: a condition false for less than this does not restart the raise delay
 
 
 class AlarmId(str, Enum):
@@ -311,11 +314,13 @@ class AlarmMonitor:
             reason = check.what + (f" for {_secs(held)}" if delay > 0.0 else "")
             latch.event = AlarmEvent(time, alarm, True, reason + (f" ({check.limit})" if check.limit else ""), source)
             return latch.event
-        latch.bad_since = None
-        if latch.event is None:
-            return None
         if latch.good_since is None:
             latch.good_since = time
+        if latch.event is None:
+            if latch.bad_since is not None and time - latch.good_since >= DIP_TOLERANCE:
+                latch.bad_since = None  # good for long enough: the next fault starts its delay afresh
+            return None
+        latch.bad_since = None
         held = time - latch.good_since
         if held < self.limits.clear_delay:
             return None

@@ -315,3 +315,27 @@ def test_new_limits_apply_to_the_steering_check_too():
     raised_at = _stuck_gear_raised_at(monitor, 40.0)
     assert raised_at is not None and 20.0 <= raised_at <= 22.0
     assert monitor.limits.steering_response_time == 20.0
+
+
+def test_a_condition_hovering_at_its_limit_still_raises_after_its_delay():
+    """Noise dips of one sample below the limit must not restart the delay (they did: an
+    off-heading of 5.1° with 0.2° noise was never raised)."""
+    limits = AlarmLimits()
+    monitor = AlarmMonitor(limits)
+    over, under = limits.off_heading_limit + math.radians(0.1), limits.off_heading_limit - math.radians(0.1)
+    raised_at = None
+    for k in range(int(40.0 / DT)):
+        t = k * DT
+        error = under if k % 10 == 9 else over  # every 10th sample dips below the limit
+        for event in monitor.evaluate(t, AlarmInputs(engaged=True, turning=False, heading_error=error)):
+            if event.alarm is AlarmId.OFF_HEADING and event.raised and raised_at is None:
+                raised_at = t
+    assert raised_at is not None and abs(raised_at - limits.off_heading_delay) < 0.5
+    # Good for longer than the tolerance, the delay starts afresh.
+    monitor = AlarmMonitor(limits)
+    events = []
+    for k in range(int(60.0 / DT)):
+        t = k * DT
+        error = over if (t % 12.0) < 8.0 else under  # 8 s over, 4 s under: never the 10 s delay
+        events += monitor.evaluate(t, AlarmInputs(engaged=True, turning=False, heading_error=error))
+    assert not any(e.alarm is AlarmId.OFF_HEADING for e in events)
