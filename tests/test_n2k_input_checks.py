@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import struct
 import threading
@@ -9,12 +10,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import can
 import pytest
 
 from minorsky.drivers.base import RawReading
 from minorsky.drivers.n2k import codec
-from minorsky.drivers.n2k.frames import CanId, FastPacketAssembler, fast_packet_frames
+from minorsky.drivers.n2k.frames import CanId, FastPacketAssembler, can_id, fast_packet_frames
 from minorsky.drivers.n2k.gear import DIRECTION_NO_ORDER, CanSteeringGear, GearSettings
+from minorsky.drivers.n2k.node import Node, NodeIdentity
 from minorsky.drivers.n2k.sources import N2kSources, SourceMapping
 
 
@@ -178,3 +181,31 @@ def test_a_short_last_frame_completes_a_fast_packet() -> None:
     assembler = FastPacketAssembler()
     assert [assembler.push(1, 130000, f) for f in frames][-1] == payload
     assert assembler.counts["short_frame"] == 0
+
+
+# --- corrupt frames are logged, rate-limited -----------------------------------------------------
+def test_short_payloads_and_broken_fast_packets_are_warned_about(caplog: pytest.LogCaptureFixture) -> None:
+    class QuietBus:
+        connected = False
+
+        def add_listener(self, listener: Any) -> None:
+            pass
+
+        def on_connect(self, callback: Any) -> None:
+            pass
+
+    node = Node(QuietBus(), NodeIdentity(unique_number=1), 40, receive_pgns=[127250, 129284])  # type: ignore[arg-type]
+    sources = N2kSources(node, [SourceMapping(127250, "gyrocompass", "true"),
+                                SourceMapping(129284, "bearing_to_waypoint", "true")], epoch=0.0)
+    sources.start(ListSink())
+    with caplog.at_level(logging.WARNING):
+        for _ in range(20):
+            node._on_frame(can.Message(arbitration_id=can_id(2, 127250, 7), data=b"\x00\xe8\x03",
+                                       is_extended_id=True), 1.0)                      # short
+            node._on_frame(can.Message(arbitration_id=can_id(3, 129284, 7), data=bytes([0x21]) + b"\xff" * 7,
+                                       is_extended_id=True), 1.0)                      # orphan
+    messages = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(messages) == 2
+    assert any("(short)" in m and "PGN 127250 from 7: 00e803" in m for m in messages)
+    assert any("(orphan)" in m and "PGN 129284" in m for m in messages)
+    assert sources.counts["short"] == 20 and node.counts["orphan"] == 20

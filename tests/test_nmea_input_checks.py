@@ -56,3 +56,24 @@ def test_hdg_true_heading_can_go_to_another_key() -> None:
 
 def test_the_default_mapping_names_the_sensor_heading() -> None:
     assert DEFAULT_MAPPING.get("HDG.compass_heading") == "magnetic" and "HDG" not in DEFAULT_MAPPING
+
+
+# --- corrupt input is logged, rate-limited ------------------------------------------------------
+def test_corrupt_sentences_are_warned_about_once_per_reason(caplog: pytest.LogCaptureFixture) -> None:
+    src = source()
+    bad = [b"$HEHDT,123.4,T*00\r\n",                          # checksum
+           b"$HEHDT,123.4,T\r\n",                              # no checksum
+           b"$HEHDT,12\xe93.4,T*11\r\n",                       # not ASCII
+           render("HEHDT", ["400.0", "T"]).encode(),           # out of range
+           b"noise$HEHDT,1.0,T*00\r\n"]                        # garbage before a (bad) sentence
+    with caplog.at_level(logging.WARNING, logger="minorsky.drivers.nmea0183.source"):
+        for _ in range(20):
+            for data in bad:
+                src.feed(data, 0.0)
+        src.feed(render("HEGGA", ["x"]).encode(), 0.0)         # not ours: counted, not logged
+    messages = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    reasons = {m.split("(")[1].split(")")[0] for m in messages}
+    assert reasons == {"checksum", "no_checksum", "encoding", "bad_field", "garbage"}
+    assert len(messages) == 5                                  # one each, not 100
+    assert any("'$HEHDT,123.4,T*00'" in m for m in messages)   # the line, quoted
+    assert src.stats["checksum"] == 40 and src.stats["unsupported"] == 1

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 log = logging.getLogger(__name__)
@@ -91,36 +92,44 @@ class FastPacketAssembler:
     under 8 bytes and not the last frame of its message: the bytes after it would be shifted).
     """
 
-    def __init__(self, counts: Counter[str] | None = None) -> None:
+    def __init__(self, counts: Counter[str] | None = None,
+                 on_drop: Callable[[str, int, int, bytes], None] | None = None) -> None:
+        """`on_drop(reason, source, pgn, frame)`, if given, hears each drop (e.g. to log it)."""
         self.counts: Counter[str] = counts if counts is not None else Counter()
+        self.on_drop = on_drop
         self._partial: dict[tuple[int, int], _Partial] = {}
+
+    def _drop(self, reason: str, source: int, pgn: int, frame: bytes) -> None:
+        self.counts[reason] += 1
+        if self.on_drop is not None:
+            self.on_drop(reason, source, pgn, frame)
 
     def push(self, source: int, pgn: int, frame: bytes) -> bytes | None:
         """Feed one frame; the whole payload when this frame completes a message, else None."""
         if len(frame) < 2:
-            self.counts["short_frame"] += 1
+            self._drop("short_frame", source, pgn, frame)
             return None
         key = (source, pgn)
         sequence, index = frame[0] >> 5, frame[0] & 0x1F
         if index == 0:
             if key in self._partial:
-                self.counts["interrupted"] += 1
+                self._drop("interrupted", source, pgn, frame)
             length = frame[1]
             if length == 0 or length > MAX_FAST_PACKET:
                 self._partial.pop(key, None)
-                self.counts["bad_length"] += 1
+                self._drop("bad_length", source, pgn, frame)
                 return None
             partial = _Partial(sequence, length, 1, bytearray(frame[2:8]))
             self._partial[key] = partial
         else:
             found = self._partial.get(key)
             if found is None:
-                self.counts["orphan"] += 1
+                self._drop("orphan", source, pgn, frame)
                 return None
             partial = found
             if index != partial.next_index or sequence != partial.sequence:
                 del self._partial[key]
-                self.counts["out_of_order"] += 1
+                self._drop("out_of_order", source, pgn, frame)
                 return None
             partial.data += frame[1:8]
             partial.next_index += 1
@@ -132,5 +141,5 @@ class FastPacketAssembler:
             # Only the last frame may be short; a truncated middle one would shift every later
             # byte, and the last frame's padding could make up the length with wrong bytes.
             del self._partial[key]
-            self.counts["short_frame"] += 1
+            self._drop("short_frame", source, pgn, frame)
         return None

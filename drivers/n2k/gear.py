@@ -32,7 +32,7 @@ from typing import Any
 from minorsky.drivers.base import RawReading, ReadingSink
 from minorsky.drivers.n2k import codec
 from minorsky.drivers.n2k.frames import CanId
-from minorsky.drivers.loop_guard import LOG_INTERVAL_S, LoopGuard
+from minorsky.drivers.loop_guard import LOG_INTERVAL_S, LoopGuard, RejectLog
 from minorsky.drivers.n2k.node import Node
 from minorsky.drivers.worker import WorkerThread
 
@@ -98,6 +98,7 @@ class CanSteeringGear:
         self._guard = LoopGuard("CAN gear sender", log)
         self._sender_dead = False
         self._refused_logged = -math.inf   # when a non-finite order was last logged
+        self._rejects = RejectLog("CAN gear 127245", log)
         node.subscribe(PGN_RUDDER, self._on_rudder)
 
     # --- SteeringGear (control thread: never blocks) ------------------------------------------
@@ -262,8 +263,14 @@ class CanSteeringGear:
         s = self.settings
         if s.gear_address is not None and header.source != s.gear_address:
             return
-        fields = codec.decode(PGN_RUDDER, payload, self.counts)
-        if fields is None or fields.get("instance") != s.instance or fields.get("position") is None:
+        outcome: Counter[str] = Counter()
+        fields = codec.decode(PGN_RUDDER, payload, outcome)
+        self.counts.update(outcome)
+        if fields is None:
+            for reason in outcome:   # a corrupt position report: counted, and logged rate-limited
+                self._rejects.rejected(reason, f"from {header.source}: {payload.hex()}")
+            return
+        if fields.get("instance") != s.instance or fields.get("position") is None:
             return
         self._last_feedback = stamp
         sink = self._sink

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import can
 
+from minorsky.drivers.loop_guard import RejectLog
 from minorsky.drivers.n2k import codec
 from minorsky.drivers.n2k.bus import CanBus
 from minorsky.drivers.n2k.frames import (GLOBAL_ADDRESS, NULL_ADDRESS, CanId, FastPacketAssembler, can_id,
@@ -111,7 +112,10 @@ class Node:
         self._claim_time = 0.0
         self._lock = threading.RLock()
         self._subscribers: dict[int, list[Subscriber]] = defaultdict(list)
-        self._assembler = FastPacketAssembler(self.counts)
+        self.rejects = RejectLog("N2K fast packets", log)
+        self._assembler = FastPacketAssembler(
+            self.counts, lambda reason, source, pgn, frame: self.rejects.rejected(
+                reason, f"PGN {pgn} from {source}: {frame.hex()}"))
         self._sequences: Counter[int] = Counter()
         self._heartbeats = 0
         self._next_heartbeat = 0.0

@@ -120,8 +120,13 @@ class N2kSources:
 
     def readings_from(self, header: CanId, payload: bytes, stamp: float) -> list[RawReading]:
         """The readings one complete payload gives (usable without a thread, e.g. in tests)."""
-        fields = codec.decode(header.pgn, payload, self.counts)
+        outcome: Counter[str] = Counter()
+        fields = codec.decode(header.pgn, payload, outcome)
+        self.counts.update(outcome)
         if fields is None:
+            # short / corrupt / undecodable: counted, and logged rate-limited per reason
+            for reason in outcome:
+                self.rejects.rejected(reason, f"PGN {header.pgn} from {header.source}: {payload.hex()}")
             return []
         out: list[RawReading] = []
         for mapping in self.mappings:

@@ -11,6 +11,7 @@ count; nothing here raises anything else on bad input.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 MAX_SENTENCE_CHARS = 82            # IEC 61162-1, including the start character and CR LF
@@ -105,12 +106,19 @@ class LineReader:
     Bytes before the last start character of a line are dropped (counted as "garbage"), a line that
     grows past MAX_BUFFERED_BYTES without an end is dropped ("too_long"), and bytes that are not
     ASCII make the line an "encoding" drop. LF alone ends a line too (CR is stripped).
+    `on_drop(reason, data)`, if given, hears each drop with the bytes dropped (e.g. to log them).
     """
 
-    def __init__(self, drops: Counter[str]) -> None:
+    def __init__(self, drops: Counter[str], on_drop: Callable[[str, bytes], None] | None = None) -> None:
         self._buffer = bytearray()
         self._drops = drops
+        self._on_drop = on_drop
         self._overflowed = False
+
+    def _drop(self, reason: str, data: bytes) -> None:
+        self._drops[reason] += 1
+        if self._on_drop is not None:
+            self._on_drop(reason, data)
 
     def feed(self, data: bytes, end_of_message: bool = False) -> list[str]:
         """Lines completed by `data`; `end_of_message` (a UDP datagram) ends a pending line."""
@@ -125,7 +133,7 @@ class LineReader:
             self._overflowed = False
         lines = [line for raw in complete if (line := self._line(raw)) is not None]
         if len(self._buffer) > MAX_BUFFERED_BYTES:
-            self._drops["too_long"] += 1
+            self._drop("too_long", bytes(self._buffer))
             self._buffer.clear()
             self._overflowed = True  # the tail up to the next LF belongs to the dropped line
         return lines
@@ -136,13 +144,13 @@ class LineReader:
         start = max(starts)
         if start < 0:
             if raw.strip():
-                self._drops["garbage"] += 1
+                self._drop("garbage", bytes(raw))
             return None
         if start > 0:
-            self._drops["garbage"] += 1
+            self._drop("garbage", bytes(raw[:start]))
             raw = raw[start:]
         try:
             return raw.decode("ascii")
         except UnicodeDecodeError:
-            self._drops["encoding"] += 1
+            self._drop("encoding", bytes(raw))
             return None

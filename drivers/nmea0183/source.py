@@ -9,6 +9,11 @@ The "magnetic" key is the compass card reading, corrected by the daemon's deviat
 variation: from HDG it takes only `compass_heading`, the uncorrected sensor heading (the default
 mapping names it). HDG's corrected quantities mapped to "magnetic" would be corrected twice:
 they are not published (counted `unmapped`, a warning once per source).
+
+Corrupt input (a bad checksum, framing, a bad field, garbage between sentences …) is also logged:
+one WARNING per reason at most every 10 s, with how many and the latest line. Sentences that are
+only not for us (`unsupported`, `talker`, `unmapped`) are counted, not logged: a multiplexed link
+carries many.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 from minorsky.drivers.base import RawReading, ReadingSink
+from minorsky.drivers.loop_guard import RejectLog
 from minorsky.drivers.nmea0183.framing import LineReader, SentenceError, parse_sentence
 from minorsky.drivers.nmea0183.sentences import decode
 from minorsky.drivers.nmea0183.transports import (Backoff, SerialTransport, TcpClientTransport, Transport,
@@ -37,6 +43,7 @@ DEFAULT_MAPPING: dict[str, str] = {
     "XTE": "cross_track_error",
     "RMB": "cross_track_error", "RMB.bearing_to_waypoint": "bearing_to_waypoint",
 }
+NOT_CORRUPT = frozenset({"unsupported", "talker", "unmapped"})   # drop reasons that are not logged
 # Quantities already corrected by the sentence's own deviation/variation: never the "magnetic" key.
 CORRECTED_HEADINGS = {"HDG": frozenset({"magnetic_heading", "true_heading"})}
 
@@ -78,7 +85,8 @@ class Nmea0183Source:
         self.require_checksum = require_checksum
         self.backoff = backoff or Backoff()
         self._counts: Counter[str] = Counter()
-        self._reader = LineReader(self._counts)
+        self.rejects = RejectLog(name, log)
+        self._reader = LineReader(self._counts, on_drop=lambda reason, data: self.rejects.rejected(reason, data))
         self._lock = threading.Lock()
         self._worker = WorkerThread(self._run, f"nmea-{name}", logger=log)
         self._warned_corrected: set[str] = set()   # "HDG.true_heading": warned once already
@@ -100,7 +108,10 @@ class Nmea0183Source:
             quantities = decode(sentence)
         except SentenceError as error:
             self._counts[error.reason] += 1
-            log.debug("%s: dropped %r (%s)", self.name, line, error)
+            if error.reason in NOT_CORRUPT:
+                log.debug("%s: dropped %r (%s)", self.name, line, error)
+            else:
+                self.rejects.rejected(error.reason, line)
             return []
         self._counts["sentences"] += 1
         out: list[RawReading] = []
