@@ -296,6 +296,13 @@ class Daemon:
     def _publish_nmea(self) -> None:
         """The autopilot for a chartplotter; `publish` never blocks the tick (a slow client is dropped)."""
         assert self.nmea_output is not None
+        if self.nmea_output.died:
+            # Its sender thread ended: cut it off with the OUTPUT alarm, as a failing tick output is.
+            log.error("NMEA 0183 output: the sender thread has ended; the output is stopped, steering goes on")
+            self.supervisor.alarms.report(AlarmId.OUTPUT, "nmea0183", True, "NMEA 0183 output's sender thread has ended")
+            self.nmea_output.close()
+            self.nmea_output = None
+            return
         loop = self.assembly.loop
         estimate = loop.estimator.estimate()
         if estimate is None:
@@ -304,7 +311,7 @@ class Daemon:
         alarms = [AlarmState(alarm.value, event.reason) for alarm, event in active.items()]
         limits = self.supervisor.alarms.limits
         for line in autopilot_sentences(
-                heading=estimate.heading, rate=estimate.rate, rudder=loop.rudder_angle or 0.0, mode=self.mode.value,
+                heading=estimate.heading, rate=estimate.rate, rudder=loop.rudder_angle, mode=self.mode.value,
                 set_heading=loop.set_heading_value, rudder_limit=math.radians(self.assembly.profile.rudder.max_deg),
                 off_heading_limit=limits.off_heading_limit, off_heading=AlarmId.OFF_HEADING in active, alarms=alarms):
             self.nmea_output.publish(line)

@@ -31,3 +31,26 @@ def test_the_recorder_alarm_says_whether_recording_goes_on(tmp_path: Path) -> No
     rig.step(0.1)
     # The alarm stays up; its latest report names the stop.
     assert daemon.supervisor.alarms._reported[(AlarmId.RECORDER, None)].what.startswith("recording stopped")
+
+
+class DeadNmeaOutput:
+    died = True
+    closed = False
+
+    def close(self) -> None:
+        self.closed = True
+
+    def publish(self, line: str) -> bool:  # pragma: no cover — must not be called
+        raise AssertionError("published to a dead output")
+
+
+def test_a_dead_nmea_output_is_cut_off_with_the_output_alarm(tmp_path: Path) -> None:
+    rig = Rig(write_config(tmp_path))
+    rig.step(5.0)
+    dead = DeadNmeaOutput()
+    rig.daemon.nmea_output = dead
+    rig.daemon._publish_nmea()
+    assert dead.closed and rig.daemon.nmea_output is None
+    rig.step(0.1)
+    assert "nmea0183" in rig.daemon.supervisor.alarms.active[AlarmId.OUTPUT].reason.lower() or \
+        rig.daemon.supervisor.alarms.active[AlarmId.OUTPUT].source == "nmea0183"

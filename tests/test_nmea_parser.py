@@ -269,3 +269,10 @@ def test_render_refuses_reserved_characters_and_overlength() -> None:
     with pytest.raises(ValueError):
         render("AGTXT", ["x" * 80])
     assert parse_sentence(render("AGTXT", ["ok"])).fields == ("ok",)
+
+
+def test_an_unknown_rudder_angle_is_sent_as_no_data_not_as_midships() -> None:
+    sentence = encode_rsa(None)
+    assert sentence.split("*")[0].split(",")[1:3] == ["", "V"]
+    with pytest.raises(SentenceError, match="without a rudder angle"):  # a receiver takes no angle from it
+        decode(parse_sentence(sentence))

@@ -38,10 +38,14 @@ def encode_rot(rate: float, valid: bool = True, talker: str = DEFAULT_TALKER) ->
     return render(talker + "ROT", [f"{math.degrees(rate) * 60.0:.1f}", _status(valid)])
 
 
-def encode_rsa(starboard: float, valid: bool = True, port: float | None = None,
+def encode_rsa(starboard: float | None, valid: bool = True, port: float | None = None,
                port_valid: bool = True, talker: str = DEFAULT_TALKER) -> str:
-    """$--RSA,x.x,A,x.x,A — rudder angle (rad, > 0 starboard), "-" to port; port sensor optional."""
-    fields = [_deg(starboard), _status(valid), "", ""]
+    """$--RSA,x.x,A,x.x,A — rudder angle (rad, > 0 starboard), "-" to port; port sensor optional.
+    An unknown angle (None) is sent as an empty field, status V: never as a valid 0°."""
+    if starboard is None:
+        fields = ["", _status(False), "", ""]
+    else:
+        fields = [_deg(starboard), _status(valid), "", ""]
     if port is not None:
         fields[2:] = [_deg(port), _status(port_valid)]
     return render(talker + "RSA", fields)

@@ -305,10 +305,11 @@ class AlarmState:
     number: int | None = None
 
 
-def autopilot_sentences(heading: float, rate: float, rudder: float, mode: str, set_heading: float | None,
+def autopilot_sentences(heading: float, rate: float, rudder: float | None, mode: str, set_heading: float | None,
                         rudder_limit: float | None, off_heading_limit: float | None, off_heading: bool,
                         alarms: Iterable[AlarmState] = (), talker: str = "AG") -> list[str]:
-    """HDT, ROT, RSA, HTD and one ALR per alarm (SI in: rad, rad/s, > 0 starboard).
+    """HDT, ROT, RSA, HTD and one ALR per alarm (SI in: rad, rad/s, > 0 starboard; rudder None:
+    no rudder angle known, RSA with status V).
 
     `mode` is a daemon mode name ("auto", …) or an HTD letter; `off_heading` True means the
     off-heading limit is reached (HTD's off-heading status V)."""
