@@ -10,7 +10,7 @@ import queue
 import threading
 import time
 import tty
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import can
 import pytest
@@ -18,16 +18,10 @@ import pytest
 from minorsky.drivers.n2k.bus import FAILED_LOST_AFTER, MALFORMED_LOST_AFTER, Backoff, CanBus
 from minorsky.drivers.n2k.frames import can_id
 
+from conftest import wait_for
+
 HEADING_ID = can_id(2, 127250, 7)
 GOOD_DATA = bytes.fromhex("00E803FF7FFF7FFC")
-
-
-def wait_for(predicate: Callable[[], object], timeout: float = 5.0) -> None:
-    until = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > until:
-            raise AssertionError("condition not met in time")
-        time.sleep(0.01)
 
 
 class ReaderKilled(BaseException):

@@ -25,7 +25,7 @@ from minorsky.daemon.persistence import STATE_FILE, load_learned, save_learned
 from minorsky.daemon.replay import load_recording
 from minorsky.daemon.runtime import Daemon, Mode
 
-from conftest import CONFIG_DIR
+from conftest import CONFIG_DIR, wait_for
 
 FAST_BOAT = CONFIG_DIR / "vessels" / "fast_boat.toml"
 
@@ -84,16 +84,6 @@ class RecordingNotifier:
 
 def ready_to_engage(daemon: Daemon) -> bool:
     return daemon.heading_valid() and daemon.rate_valid() and daemon.assembly.loop.estimator.estimate() is not None
-
-
-def wait_for(predicate, timeout: float, step: float = 0.1):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(step)
-    raise AssertionError("condition not met in time")
 
 
 def test_daemon_in_real_time_with_systemd_notify(tmp_path: Path) -> None:

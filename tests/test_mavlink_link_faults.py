@@ -7,20 +7,14 @@ import os
 import pty
 import socket
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from minorsky.drivers.mavlink.link import REOPEN_INTERVAL_S, MavlinkLink, mavlink
 
-
-def wait_for(predicate: Callable[[], object], timeout: float = 5.0) -> None:
-    until = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > until:
-            raise AssertionError("condition not met in time")
-        time.sleep(0.02)
+from conftest import wait_for
 
 
 class Adapter:

@@ -3,22 +3,14 @@
 from __future__ import annotations
 
 import threading
-import time
 import uuid
-from collections.abc import Callable
 
 import can
 
 from minorsky.drivers.n2k.bus import Backoff, CanBus
 from minorsky.drivers.n2k.node import Node, NodeIdentity
 
-
-def wait_for(predicate: Callable[[], object], timeout: float = 5.0) -> None:
-    until = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > until:
-            raise AssertionError("condition not met in time")
-        time.sleep(0.02)
+from conftest import wait_for
 
 
 class PluggableAdapter:

@@ -7,7 +7,6 @@ import math
 import struct
 import threading
 import time
-from collections.abc import Callable
 from typing import Any
 
 import can
@@ -20,13 +19,7 @@ from minorsky.drivers.n2k.gear import DIRECTION_NO_ORDER, CanSteeringGear, GearS
 from minorsky.drivers.n2k.node import Node, NodeIdentity
 from minorsky.drivers.n2k.sources import N2kSources, SourceMapping
 
-
-def wait_for(predicate: Callable[[], object], timeout: float = 5.0) -> None:
-    until = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > until:
-            raise AssertionError("condition not met in time")
-        time.sleep(0.01)
+from conftest import wait_for
 
 
 class StubNode:

@@ -17,6 +17,8 @@ from minorsky.drivers.nmea0183.output import AlarmState, NmeaOutput, autopilot_s
 from minorsky.drivers.nmea0183.sentences import decode
 from minorsky.drivers.nmea0183.encoders import encode_hdt
 
+from conftest import wait_for
+
 pytestmark = pytest.mark.timeout(30)
 
 
@@ -27,15 +29,6 @@ def connect(port: int, rcvbuf: int | None = None) -> socket.socket:
     sock.connect(("127.0.0.1", port))
     sock.settimeout(3.0)
     return sock
-
-
-def wait_for(condition, timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def read_lines(sock: socket.socket, count: int) -> list[str]:

@@ -6,7 +6,6 @@ import logging
 import math
 import os
 import resource
-import socket
 import threading
 from collections.abc import Iterator
 

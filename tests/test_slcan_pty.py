@@ -7,7 +7,6 @@ the daemon would use a CANable on /dev/ttyACM0; then the adapter is unplugged an
 from __future__ import annotations
 
 import itertools
-import time
 from collections.abc import Iterator
 
 import can
@@ -15,15 +14,9 @@ import pytest
 
 from minorsky.drivers.n2k.slcan_pty import ERROR, OK, SlcanPtyAdapter, parse_frame, render_frame
 
+from conftest import wait_for
+
 _channels = itertools.count()
-
-
-def wait_for(predicate, timeout: float = 3.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        time.sleep(0.01)
 
 
 @pytest.fixture
