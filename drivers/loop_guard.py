@@ -27,13 +27,21 @@ LOG_INTERVAL_S = 10.0
 EXAMPLE_CHARS = 80   # how much of the latest rejected input a warning quotes
 
 
-class LoopGuard:
+class _RateLimitedLog:
+    """A named logger that speaks at most every `interval` s (on an injectable clock)."""
+
     def __init__(self, name: str, logger: logging.Logger | None = None, interval: float = LOG_INTERVAL_S,
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.name = name
         self.logger = logger or log
         self.interval = interval
         self.clock = clock
+
+
+class LoopGuard(_RateLimitedLog):
+    def __init__(self, name: str, logger: logging.Logger | None = None, interval: float = LOG_INTERVAL_S,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(name, logger, interval, clock)
         self.errors = 0
         self._last_logged = -math.inf
         self._unlogged = 0
@@ -57,7 +65,7 @@ class _ReasonLog:
     since: float = -math.inf  # when the first of those came
 
 
-class RejectLog:
+class RejectLog(_RateLimitedLog):
     """Corrupt input dropped by a reader: one rate-limited WARNING per reason (see the module docstring).
 
     The first rejection of a reason is logged at once; later ones at most every `interval` s, as
@@ -66,10 +74,7 @@ class RejectLog:
 
     def __init__(self, name: str, logger: logging.Logger | None = None, interval: float = LOG_INTERVAL_S,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        self.name = name
-        self.logger = logger or log
-        self.interval = interval
-        self.clock = clock
+        super().__init__(name, logger, interval, clock)
         self.total = 0
         self._reasons: dict[str, _ReasonLog] = {}
         self._lock = threading.Lock()
