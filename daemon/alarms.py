@@ -59,6 +59,10 @@ class AlarmLimits:
     off_heading_delay: float = 10.0
     heading_monitor_limit: float = math.radians(5.0)
     heading_monitor_delay: float = 10.0
+    # Two compasses lag the ship differently (a magnetic card 1–3 s, a gyrocompass's output less):
+    # in a turn at rate r they differ by r × the lag difference with nothing wrong, so the limit
+    # grows by |r| × this (at 3°/s, 7.5°); on a steady course it is the limit itself.
+    heading_monitor_lag: float = 2.5
     heading_source_delay: float = 1.0      # the source health has its own timeouts
     rate_gyro_delay: float = 1.0
     no_heading_delay: float = 0.0
@@ -100,6 +104,7 @@ class AlarmInputs:
     engaged: bool = False
     turning: bool = False
     heading_error: float | None = None      # α of ψ̂_lf against the set heading, rad
+    turn_rate: float | None = None          # r̂, rad/s (the heading monitor's allowance for compass lags)
     headings: dict[str, float] | None = None  # latest true heading per independent source, rad
     heading_statuses: dict[str, SourceStatus] | None = None
     rate_statuses: dict[str, SourceStatus] | None = None
@@ -354,6 +359,10 @@ class AlarmMonitor:
         difference = abs(wrap_pi(inp.headings[first] - inp.headings[second]))
         limit = self.limits.heading_monitor_limit
         text = f"{first} and {second} differ by {_deg(difference)}"
+        if inp.turn_rate is not None and math.isfinite(inp.turn_rate):
+            allowance = abs(inp.turn_rate) * self.limits.heading_monitor_lag
+            if difference > limit and difference <= limit + allowance:
+                return _Check(False, f"{text}, within the lag allowance of a {_deg(abs(inp.turn_rate))}/s turn")
         return _Check(difference > limit, text, f"limit {_lim(limit)}")
 
     def _rudder_limit(self, inp: AlarmInputs) -> _Check:

@@ -339,3 +339,22 @@ def test_a_condition_hovering_at_its_limit_still_raises_after_its_delay():
         error = over if (t % 12.0) < 8.0 else under  # 8 s over, 4 s under: never the 10 s delay
         events += monitor.evaluate(t, AlarmInputs(engaged=True, turning=False, heading_error=error))
     assert not any(e.alarm is AlarmId.OFF_HEADING for e in events)
+
+
+def test_the_heading_monitor_allows_the_compasses_lag_difference_in_a_turn():
+    """A magnetic compass lagging a gyrocompass by ~2 s reads 6–7° behind it in a 3°/s turn, with
+    nothing wrong (it raised the monitor on the fast boat); on a steady course 8° still raises it."""
+    limits = AlarmLimits()
+    status = SourceStatus(True)
+    def run(turn_rate: float) -> list[AlarmEvent]:
+        monitor = AlarmMonitor(limits, ["gyrocompass", "magnetic"])
+        events = []
+        for k in range(int(30.0 / DT)):
+            headings = {"gyrocompass": math.radians(100.0), "magnetic": math.radians(92.0)}
+            events += monitor.evaluate(k * DT, AlarmInputs(headings=headings, turn_rate=turn_rate,
+                                                           heading_statuses={n: status for n in headings}))
+        return [e for e in events if e.alarm is AlarmId.HEADING_MONITOR]
+    assert run(math.radians(3.0)) == []
+    raised = run(0.0)
+    assert raised and raised[0].raised and "differ by 8" in raised[0].reason
+    assert run(math.radians(1.0)) != []   # 8° is beyond 5° + 1°/s × 2.5 s
