@@ -45,9 +45,10 @@ _MEASURES = {
 
 # Values no instrument on a ship can give: a reading beyond them is a fault (a garbled field, a
 # wrong unit), refused rather than fed to the estimator, where one absurd rudder or rate value
-# swings the estimate and the rudder with it. A heading must lie in [0°, 360°]; no hull turns at
-# 60°/s, and no rudder stands at 60°.
-MAX_RATE = math.radians(60.0)     # rad/s
+# swings the estimate and the rudder with it. A heading must lie in [0°, 360°]; no rudder stands at
+# 60°; a rate gyro's 250°/s is the usual MEMS full scale (a 12 m boat's wave yaw in a heavy sea
+# reaches 60°/s in the simulation, so the bound is the sensor's, not the hull's).
+MAX_RATE = math.radians(250.0)    # rad/s
 MAX_RUDDER = math.radians(60.0)   # rad
 _LIMITS = {
     Measures.HEADING: (0.0, 2.0 * math.pi),

@@ -19,11 +19,12 @@ def test_the_mapper_refuses_values_no_instrument_gives() -> None:
     mapper = ReadingMapper()
     assert mapper.map_one("gyrocompass", 2.0 * math.pi, 0.0).value == 0.0  # 360° is 0°
     for source, value in (("gyrocompass", -0.01), ("gyrocompass", 7.0), ("magnetic", 1e6),
-                          ("rate_gyro", math.radians(61.0)), ("rudder_angle", math.radians(-61.0))):
+                          ("rate_gyro", math.radians(251.0)), ("rudder_angle", math.radians(-61.0))):
         assert mapper.impossible(source, value)
         assert mapper.map_one(source, value, 0.0) is None
     assert mapper.out_of_range == {"gyrocompass": 2, "magnetic": 1, "rate_gyro": 1, "rudder_angle": 1}
     assert mapper.map_one("rudder_angle", math.radians(35.0), 0.0) is not None
+    assert mapper.map_one("rate_gyro", math.radians(-70.0), 0.0) is not None  # a small boat's wave yaw in SS6
     assert not mapper.impossible("wind_speed", 1e9)  # not a source heading control reads
 
 
