@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import pytest
+
 from minorsky.estimation.health import FROZEN_VALUE, SourceHealth
 from minorsky.estimation.readings import Measures
 
@@ -60,14 +62,24 @@ def test_a_frozen_compass_is_found_by_the_rate_gyro(tmp_path: Path) -> None:
     assert abs(rig.true_heading_deg() - 45.0) < 4.0
 
 
-def test_no_cross_check_fires_in_a_fault_free_seaway(tmp_path: Path) -> None:
-    rig = Rig(write_config(tmp_path, sea_state=4))
+TWO_COMPASSES = '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]'
+
+
+@pytest.mark.parametrize(("vessel", "sea_state"), [("mariner", 4), ("fast_boat", 6)])
+def test_no_alarm_in_a_fault_free_seaway_with_course_changes(tmp_path: Path, vessel: str, sea_state: int) -> None:
+    # Two compasses (the magnetic one lags), turns both ways, a heavy sea on the quick hull (its
+    # wave yaw rate reaches 60°/s): no cross-check, bound or monitor may fire on healthy instruments.
+    rig = Rig(write_config(tmp_path, vessel=vessel, sea_state=sea_state, extra=TWO_COMPASSES))
     rig.step(20.0)
     assert rig.command(command="engage")["mode"] == "auto"
-    for _ in range(30):
+    for k in range(40):
         rig.step(10.0)
+        if k == 5:
+            rig.command(command="adjust", degrees=90.0)
+        if k == 22:
+            rig.command(command="adjust", degrees=-170.0)
         assert all(status.healthy for status in rig.daemon.supervisor.statuses.values())
-    assert rig.daemon.supervisor.active() == []
+    assert [e for e in rig.daemon.supervisor.events if e.raised] == []
 
 
 def test_moved_calls_an_unchanged_run_frozen_only_after_frozen_time() -> None:
