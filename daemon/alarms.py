@@ -257,6 +257,11 @@ class AlarmMonitor:
         from any thread; raised or cleared by the next tick's `evaluate`, with no delay."""
         self._reported[(alarm, source)] = _Check(bad, reason)  # one dict store: atomic
 
+    def is_raised(self, alarm: AlarmId, source: str | None) -> bool:
+        """The alarm for this source is up (from any thread: one dict lookup)."""
+        latch = self._latches.get((alarm, source))
+        return latch is not None and latch.event is not None
+
     @property
     def active(self) -> dict[AlarmId, AlarmEvent]:
         """One raise event per active alarm (the earliest, where several sources are failed)."""

@@ -246,7 +246,10 @@ class Daemon:
                 reason = f"no control tick for {silent:.1f} s (limit {timeout:g} s)"
                 log.error("ALARM watchdog: %s", reason)
                 self.supervisor.alarms.report(AlarmId.WATCHDOG, STALL_SOURCE, True, reason)
-            elif silent <= timeout and stalled_since is not None:
+            elif (silent <= timeout and stalled_since is not None
+                  and self.supervisor.alarms.is_raised(AlarmId.WATCHDOG, STALL_SOURCE)):
+                # (Cleared only once a tick has raised it: else a stall that ended between a
+                # tick's alarm evaluation and this check would never be shown.)
                 reason = f"control ticks resumed after {self.last_tick_end - stalled_since:.1f} s"
                 log.warning("watchdog: %s", reason)
                 self.supervisor.alarms.report(AlarmId.WATCHDOG, STALL_SOURCE, False, reason)
@@ -256,9 +259,13 @@ class Daemon:
         """From the recorder's thread: recording stops or is interrupted; steering goes on."""
         stopped = self.recorder is None or self.recorder.error is not None  # None: it failed while opening
         # Not every failure stops it: a recording directory removed under it is re-made, and
-        # recording goes on in a new file (the alarm says what happened to the old one).
-        what = "recording stopped" if stopped else "recording interrupted, goes on in a new file"
-        self.supervisor.alarms.report(AlarmId.RECORDER, None, True, f"{what}: {reason}")
+        # recording goes on in a new file. That is its own alarm (source "interrupted"), so a
+        # later real stop raises a fresh one with its own reason rather than hiding behind it.
+        if stopped:
+            self.supervisor.alarms.report(AlarmId.RECORDER, None, True, f"recording stopped: {reason}")
+        else:
+            self.supervisor.alarms.report(AlarmId.RECORDER, "interrupted", True,
+                                          f"recording interrupted, goes on in a new file: {reason}")
 
     def _record_tick(self, snapshot: TickSnapshot) -> None:
         if self.recording is None:
@@ -401,6 +408,7 @@ class Daemon:
         # Keep what the running estimator knows and the set heading; take the new gains and limits.
         fresh.loop.estimator = old.loop.estimator
         fresh.loop.rudder_angle = old.loop.rudder_angle
+        fresh.loop.ordered_angle = old.loop.ordered_angle
         self.assembly = fresh
         # Source health and active alarms carry on; new alarm limits apply from now.
         self.supervisor.alarms.limits = alarm_limits(fresh.config)
@@ -468,7 +476,7 @@ class Daemon:
         disputed = supervisor.rejecting(selected)
         readings = [r for r in readings
                     if (r.measures is not Measures.HEADING or r.source == selected
-                        or (disputed and supervisor.statuses[r.source].healthy))
+                        or (disputed and r.source in supervisor.statuses and supervisor.statuses[r.source].healthy))
                     and (r.measures is not Measures.RATE or rate_valid)]
         result = loop.tick_readings(now, dt, readings)
         self.last_result = result

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
+from dataclasses import dataclass
 
 from minorsky.daemon.alarms import AlarmEvent, AlarmId, AlarmInputs, AlarmLimits, AlarmMonitor
 from minorsky.daemon.closed_loop import TickResult
@@ -28,14 +29,32 @@ EVENT_HISTORY = 200
 
 # Cross-checks between the instruments, independent of the estimate (which a stuck source pulls
 # towards itself, so |r̂| or |ṙ̂| never shows the turn that would expose it): a heading that stays
-# bit-identical while the rate gyro's integral turns by more than HEADING_MOVED, or a rate gyro
-# that stays bit-identical while the compass turns away from what that rate gives by more than
-# the compass's noise allows, is frozen (after the source's frozen_time). BIAS_ALLOWANCE covers
-# the error of the estimated gyro bias over a long unchanged run.
+# bit-identical while the rate gyro's integral turns by more than HEADING_MOVED (+ its resolution),
+# or a rate gyro that stays bit-identical while the compass turns away from what that rate gives by
+# more than the compass's noise allows, is frozen (after the source's frozen_time). Each run is
+# measured from an anchor made on the first tick with an estimate, which keeps the gyro bias
+# estimated then (the filter soon pulls its estimate towards whatever reconciles a stuck source
+# with the other); the allowance grows with the run by BIAS_ALLOWANCE + 3 σ of that bias, so a
+# bias not yet learned (just after start, or on a quick hull in a seaway) never reads as a turn.
 HEADING_MOVED = math.radians(1.0)
 RATE_CHECK_MIN = math.radians(2.0)
 RATE_CHECK_NOISE = 6.0                        # × the compass's noise (std)
 BIAS_ALLOWANCE = math.radians(0.005)          # rad/s, 18°/h
+
+
+@dataclass(frozen=True, slots=True)
+class _Anchor:
+    """Where a cross-check measures a source's present unchanged run from."""
+
+    run: float             # the run's start (the source's unchanged_since) it was made for
+    time: float            # when it was made, s
+    reference: float       # the other instrument then: the gyro's integral, or the steering compass's heading (rad)
+    compass: str | None    # the steering compass (the rate gyro's check); None for a heading's
+    bias: float            # the gyro bias estimated then, rad/s
+    bias_std: float        # its std then, rad/s
+
+    def allowance(self, base: float, now: float) -> float:
+        return base + (BIAS_ALLOWANCE + 3.0 * self.bias_std) * (now - self.time)
 
 
 def alarm_limits(config: Config) -> AlarmLimits:
@@ -77,42 +96,29 @@ class Supervisor:
         self.events: deque[AlarmEvent] = deque(maxlen=EVENT_HISTORY)
         self.rudder_time: float | None = None
         # The cross-checks' state: the rate gyro's running integral (rad) and its latest reading,
-        # the integral when each heading source's present unchanged run began, and the steering
-        # compass's (name, heading) when the gyro's did.
+        # and an anchor per source's present unchanged run.
         self.rate_check = max(RATE_CHECK_MIN, RATE_CHECK_NOISE * math.radians(config.estimator.heading_noise_deg))
         self._gyro_angle = 0.0
         self._gyro_last: tuple[float, float] | None = None
-        # Each with the gyro bias estimated when the run began: the filter soon pulls its bias
-        # estimate towards whatever reconciles a stuck source with the other.
-        self._heading_run_gyro: dict[str, tuple[float, float]] = {}
-        self._rate_run: tuple[str, float, float] | None = None
-        self._bias = 0.0
+        self._anchors: dict[str, _Anchor] = {}
 
     def observe(self, raw: RawReading, reading: Reading | None) -> None:
         health = self.health.get(raw.source)
         if health is not None:
             health.observe(raw.time, raw.value, raw.valid)
-            if raw.valid and math.isfinite(raw.value):
-                self._track_runs(raw, health)
+            if raw.source == RATE_SOURCE and raw.valid and math.isfinite(raw.value):
+                self._integrate_gyro(raw, health)
         if reading is not None:
             if reading.measures is Measures.HEADING:
                 self.headings[reading.source] = reading.value
             elif reading.measures is Measures.RUDDER_ANGLE:
                 self.rudder_time = reading.time
 
-    def _track_runs(self, raw: RawReading, health: SourceHealth) -> None:
-        run_begins = health.unchanged_since == raw.time
-        if raw.source == RATE_SOURCE:
-            last = self._gyro_last
-            if last is not None and 0.0 < raw.time - last[0] <= health.timeout:
-                self._gyro_angle += last[1] * (raw.time - last[0])  # the value holds until the next one
-            self._gyro_last = (raw.time, raw.value)
-            if run_begins:
-                steering = self.selected
-                self._rate_run = (None if steering is None or steering not in self.headings
-                                  else (steering, self.headings[steering], self._bias))
-        elif run_begins:
-            self._heading_run_gyro[raw.source] = (self._gyro_angle, self._bias)
+    def _integrate_gyro(self, raw: RawReading, health: SourceHealth) -> None:
+        last = self._gyro_last
+        if last is not None and 0.0 < raw.time - last[0] <= health.timeout:
+            self._gyro_angle += last[1] * (raw.time - last[0])  # the value holds until the next one
+        self._gyro_last = (raw.time, raw.value)
 
     def _moving(self, name: str, now: float) -> bool:
         """The source is healthy and its value changed within its frozen_time: fit to testify."""
@@ -120,24 +126,45 @@ class Supervisor:
         since = health.unchanged_since
         return status is not None and status.healthy and since is not None and now - since < health.frozen_time
 
+    def _anchor(self, name: str, since: float | None, now: float, reference: float | None,
+                compass: str | None, estimate: HeadingEstimate) -> _Anchor | None:
+        """The anchor of `name`'s present run, made now if it has none yet (then nothing is judged
+        this tick); None if there is no run or nothing to measure it against."""
+        anchor = self._anchors.get(name)
+        if since is None or reference is None:
+            self._anchors.pop(name, None)
+            return None
+        bias_std = math.sqrt(estimate.gyro_bias_var) if estimate.gyro_bias_var is not None else math.inf
+        # Kept while it is this run's, against this compass, and the bias is not now known much
+        # better than when it was made (a run from power-up is anchored on an unlearned bias,
+        # whose allowance would soon cover any turn: re-anchored once the bias is learned).
+        if (anchor is not None and anchor.run == since and anchor.compass == compass
+                and bias_std >= 0.5 * anchor.bias_std):
+            return anchor
+        self._anchors[name] = _Anchor(since, now, reference, compass, estimate.gyro_bias, bias_std)
+        return None
+
     def _moved(self, now: float, estimate: HeadingEstimate | None) -> dict[str, bool]:
         """Per source: the other instrument shows its quantity changed during its present unchanged run."""
         moved: dict[str, bool] = {}
-        if self._moving(RATE_SOURCE, now):
-            for name in self.priorities:
-                since, start = self.health[name].unchanged_since, self._heading_run_gyro.get(name)
-                if since is not None and start is not None:
-                    elapsed = now - since
-                    turned = self._gyro_angle - start[0] - start[1] * elapsed
-                    moved[name] = abs(turned) > HEADING_MOVED + BIAS_ALLOWANCE * elapsed
-        since, run, last = self.health[RATE_SOURCE].unchanged_since, self._rate_run, self._gyro_last
-        if (since is not None and run is not None and last is not None and run[0] == self.selected
-                and run[0] in self.headings and self._moving(run[0], now)):
-            elapsed = now - since
-            turned = wrap_pi(self.headings[run[0]] - run[1])
-            moved[RATE_SOURCE] = abs(turned - (last[1] - run[2]) * elapsed) > self.rate_check + BIAS_ALLOWANCE * elapsed
-        if estimate is not None:
-            self._bias = estimate.gyro_bias
+        if estimate is None:
+            return moved  # nothing to correct the gyro with yet: no anchor, no verdict
+        gyro_testifies = self._moving(RATE_SOURCE, now)
+        for name in self.priorities:
+            health = self.health[name]
+            # A run is measured against the gyro only while the gyro can testify.
+            anchor = self._anchor(name, health.unchanged_since if gyro_testifies else None, now,
+                                  self._gyro_angle, None, estimate)
+            if anchor is not None:
+                turned = self._gyro_angle - anchor.reference - anchor.bias * (now - anchor.time)
+                moved[name] = abs(turned) > anchor.allowance(HEADING_MOVED + health.resolution, now)
+        steering, last = self.selected, self._gyro_last
+        heading = None if steering is None else self.headings.get(steering)
+        anchor = self._anchor(RATE_SOURCE, self.health[RATE_SOURCE].unchanged_since, now, heading, steering, estimate)
+        if anchor is not None and heading is not None and last is not None and self._moving(anchor.compass, now):
+            turned = wrap_pi(heading - anchor.reference)
+            expected = (last[1] - anchor.bias) * (now - anchor.time)
+            moved[RATE_SOURCE] = abs(turned - expected) > anchor.allowance(self.rate_check, now)
         return moved
 
     def rejecting(self, name: str | None) -> bool:

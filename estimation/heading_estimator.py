@@ -187,6 +187,7 @@ class HeadingEstimator(KalmanKernel):
             rate=x.item(RATE),
             rate_rate=c_dist * (rudder + x.item(DIST)) + c_rate * x.item(RATE),
             gyro_bias=x.item(BIAS),
+            gyro_bias_var=p.item(BIAS, BIAS),
             wave_yaw=x.item(WAVE) if waves else None,
             heading_var=p.item(PSI, PSI),
             rate_var=p.item(RATE, RATE),

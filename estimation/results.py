@@ -32,3 +32,4 @@ class HeadingEstimate:
     disturbance_rudder: float = 0.0  # δ̂_d, rad of equivalent rudder (d = K·δ_d)
     wave_rate: float | None = None   # ψ̂̇_w, rad/s
     wave_yaw_std: float | None = None  # σ_w of the wave model in use (learned or configured), rad
+    gyro_bias_var: float | None = None  # (rad/s)², the filter's variance of gyro_bias

@@ -29,8 +29,10 @@ def test_the_recorder_alarm_says_whether_recording_goes_on(tmp_path: Path) -> No
     daemon.recorder = SimpleNamespace(error="disk full")
     daemon._recording_failed("disk full")
     rig.step(0.1)
-    # The alarm stays up; its latest report names the stop.
-    assert daemon.supervisor.alarms._reported[(AlarmId.RECORDER, None)].what.startswith("recording stopped")
+    # A later real stop is an alarm of its own, with its own reason (not hidden behind the first).
+    events = daemon.supervisor.alarms.active_events
+    assert events[(AlarmId.RECORDER, None)].reason.startswith("recording stopped: disk full")
+    assert "goes on in a new file" in events[(AlarmId.RECORDER, "interrupted")].reason
 
 
 class DeadNmeaOutput:

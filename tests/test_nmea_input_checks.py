@@ -77,3 +77,14 @@ def test_corrupt_sentences_are_warned_about_once_per_reason(caplog: pytest.LogCa
     assert len(messages) == 5                                  # one each, not 100
     assert any("'$HEHDT,123.4,T*00'" in m for m in messages)   # the line, quoted
     assert src.stats["checksum"] == 40 and src.stats["unsupported"] == 1
+
+
+def test_the_sentence_s_own_corrections_are_named_in_one_warning(caplog: pytest.LogCaptureFixture) -> None:
+    # A daemon left at variation 0 would steer off by the sentence's 7°: that must be loud.
+    src = source()
+    with caplog.at_level(logging.WARNING):
+        for _ in range(3):
+            src.readings_from_line(render("HCHDG", ["100.0", "2.0", "E", "7.0", "W"]), 0.0)
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1
+    assert "deviation + variation -5.0°" in warnings[0] and "variation_deg" in warnings[0]

@@ -44,22 +44,55 @@ def test_a_stuck_rate_gyro_is_found_by_the_compass_and_left_out(tmp_path: Path) 
     assert abs(math.degrees(rig.vessel.truth().rudder)) < 10.0
 
 
+def test_a_rate_gyro_stuck_from_power_up_is_found_too(tmp_path: Path) -> None:
+    # Its run starts before the bias is learned: the check re-anchors once the bias is known, so
+    # a later turn still exposes it (it was found only after 155 s, the ship swung to 217°).
+    rig = Rig(write_config(tmp_path))
+    rig.filters.append(lambda source, value: 0.0 if source == "rate_gyro" else value)
+    rig.step(20.0)
+    rig.command(command="engage")
+    rig.step(40.0)
+    assert "error" not in rig.command(command="heading", degrees=85.0)
+    for _ in range(120):
+        rig.step(1.0)
+        if not rig.status("rate_gyro").healthy:
+            break
+    assert rig.status("rate_gyro").reason == FROZEN_VALUE and rig.time <= 110.0
+    rig.step(120.0)
+    assert abs(rig.true_heading_deg() - 85.0) < 2.0
+
+
 def test_a_frozen_compass_is_found_by_the_rate_gyro(tmp_path: Path) -> None:
-    # The only compass freezes on a steady course; then a weather-helm step turns the ship slowly
-    # (about 0.03°/s, well below the 0.2°/s the estimate-based check needs).
-    rig = engaged_rig(tmp_path, extra="wind_rudder_deg = 5.0\nwind_step_time_s = 60.0")
+    # The only compass freezes on a steady course; a course change is then ordered. The ship
+    # turns (the gyro shows it) while the compass value stays bit-identical; the estimate, pulled
+    # by the compass, shows too little turn for the estimate-based check (0.2°/s) to see it.
+    rig = engaged_rig(tmp_path)
     frozen: dict[str, float] = {}
     rig.filters.append(lambda source, value: frozen.setdefault("v", value) if source == "gyrocompass" else value)
+    rig.step(5.0)
+    assert "error" not in rig.command(command="adjust", degrees=20.0)
     for _ in range(120):
         rig.step(1.0)
         if not rig.status("gyrocompass").healthy:
             break
     assert rig.status("gyrocompass").reason == FROZEN_VALUE
-    assert rig.time <= 160.0
+    assert rig.time <= 90.0                       # within 45 s of the order
+    assert abs(rig.true_heading_deg() - 45.0) < 8.0  # found after a few degrees of the turn
     rig.step(2.0)  # the source alarm follows the failover's verdict
     assert {"heading_source_failure", "no_heading"} <= set(rig.daemon.supervisor.active())
-    # Found while the ship is still near its course, not after it has wandered off.
-    assert abs(rig.true_heading_deg() - 45.0) < 4.0
+
+
+def test_a_steady_ship_with_a_repeating_compass_is_not_called_frozen(tmp_path: Path) -> None:
+    # At the berth: calm water, a noiseless gyrocompass at 0.1° repeats its value for minutes,
+    # and the gyro's bias is not yet learned (0.03°/s here): the gyro's integral drifts, which
+    # must not read as a turn. (The first cross-checks called this compass frozen after 40 s.)
+    extra = ("wind_rudder_deg = 0.0\ngauss_markov_rudder_deg = 0.0\n"
+             "[sim.gyrocompass]\nnoise_deg = 0.0\nresolution_deg = 0.1\n[sim.rate_gyro]\nbias_deg_s = 0.03")
+    rig = Rig(write_config(tmp_path, extra=extra, sea_state=0))
+    for _ in range(60):
+        rig.step(10.0)
+        assert rig.status("gyrocompass").healthy
+    assert rig.daemon.supervisor.active() == []
 
 
 TWO_COMPASSES = '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]'

@@ -19,6 +19,7 @@ carries many.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import Counter
@@ -124,10 +125,19 @@ class Nmea0183Source:
                 continue
             if key == "magnetic" and sentence.formatter in CORRECTED_HEADINGS and len(quantities) > 1 \
                     and sentence.formatter not in self._warned_corrected:
-                # The sensor heading goes out; the sentence's own deviation does not: say so once.
+                # The sensor heading goes out; the sentence's own deviation and variation do not
+                # (the daemon applies its card and variation): say so once, loudly, with the
+                # sentence's values, since a daemon left at variation 0 steers off by all of it.
                 self._warned_corrected.add(sentence.formatter)
-                log.info("%s: %s carries its own deviation, not applied: the daemon's deviation card and "
-                         "variation correct the sensor heading", self.name, sentence.formatter)
+                named = {q.name: q.value for q in quantities}
+                corrections = ", ".join(
+                    f"{label} {math.degrees(math.remainder(named[name] - named['compass_heading'], math.tau)):+.1f}°"
+                    for label, name in (("deviation", "magnetic_heading"), ("deviation + variation", "true_heading"))
+                    if name in named and "compass_heading" in named)
+                log.warning("%s: %s carries its own corrections (%s), not applied: the daemon corrects the sensor "
+                            "heading with its own deviation card and variation ([sim.magnetic] deviation_deg, "
+                            "variation_deg); set them to match", self.name, sentence.formatter,
+                            corrections or "none given")
             if key is not None:
                 out.append(RawReading(key, quantity.value, stamp, quantity.valid))
         if not out:
