@@ -476,7 +476,7 @@ class Daemon:
         disputed = supervisor.rejecting(selected)
         readings = [r for r in readings
                     if (r.measures is not Measures.HEADING or r.source == selected
-                        or (disputed and r.source in supervisor.statuses and supervisor.statuses[r.source].healthy))
+                        or (disputed and r.source in supervisor.priorities and supervisor.statuses[r.source].healthy))
                     and (r.measures is not Measures.RATE or rate_valid)]
         result = loop.tick_readings(now, dt, readings)
         self.last_result = result

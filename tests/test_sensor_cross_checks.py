@@ -146,3 +146,17 @@ def test_a_steering_compass_that_jumps_is_failed_over_while_the_other_agrees(tmp
     jump["deg"] = 0.0  # the gyrocompass reads right again: re-admitted, proven, preferred again
     rig.step(20.0)
     assert supervisor.selected == "gyrocompass" and rig.status("gyrocompass").healthy
+
+
+def test_a_compass_not_among_the_heading_sources_is_never_heard(tmp_path: Path) -> None:
+    # A magnetic compass on the link but not in heading_sources: while the gyrocompass glitches
+    # (its readings rejected), only listed sources may be heard (it raised KeyError and stopped).
+    rig = engaged_rig(tmp_path, extra="[sim.magnetic]\nenabled = true")
+    glitch = {"on": True}
+    rig.filters.append(lambda source, value: (value + math.radians(20.0)) % (2 * math.pi)
+                       if source == "gyrocompass" and glitch["on"] else value)
+    rig.step(0.7)
+    glitch["on"] = False
+    rig.step(10.0)
+    assert rig.daemon.mode.value == "auto"
+    assert all(reading.source != "magnetic" for reading, _ in rig.daemon.last_result.updates)
