@@ -103,7 +103,7 @@ def carry_out(daemon: Daemon, request: dict[str, Any]) -> dict[str, Any]:
             # From the latest commanded target, so that two quick adjustments add up.
             target = (loop.set_heading_value if pending is None else pending[0]) + math.radians(value)
             if direction is None and pending is not None:
-                direction = pending[1]  # an adjustment refines the pending course change; it keeps its way round
+                direction = _kept_way_round(loop, pending, wrap_2pi(target), math.radians(value))
         loop.set_heading(wrap_2pi(target), direction)
         return status(daemon)
     if name == "follow_up":
@@ -158,6 +158,22 @@ def _manual(daemon: Daemon, mode: Mode) -> None:
     daemon.mode = mode
     daemon.track = None
     daemon.assembly.loop.standby()
+
+
+def _kept_way_round(loop: ClosedLoop, pending: tuple[float, str | None], target: float,
+                    adjustment: float) -> str | None:
+    """An adjustment refines the pending course change and keeps its way round, unless it carries
+    the target back past where the course reference stands: that way would then be a full turn
+    ("heading 350 port" from 0°, then "adjust +20": 10° to starboard, not 350° to port)."""
+    way = pending[1]
+    if way not in ("port", "starboard") or not loop.reference.engaged:
+        return way
+    here = loop.reference.state.heading
+
+    def turn(to: float) -> float:
+        return wrap_2pi(to - here) if way == "starboard" else wrap_2pi(here - to)
+
+    return way if abs(turn(target) - turn(pending[0])) <= abs(adjustment) + 1e-9 else None
 
 
 def commanded_heading(loop: ClosedLoop) -> float | None:

@@ -55,6 +55,17 @@ def test_an_adjustment_keeps_the_pending_way_round(engaged: Rig) -> None:
     assert reference.turning and reference.rate < 0.0
 
 
+def test_an_adjustment_back_past_the_ship_does_not_keep_a_full_turn(engaged: Rig) -> None:
+    # From about 045°: 040° to port (5° port), then +20° makes 060°: 15° to starboard, not the
+    # 345° port turn that keeping the way round would give.
+    engaged.queue(command="heading", degrees=40.0, direction="port")
+    engaged.queue(command="adjust", degrees=20.0)
+    engaged.step(40)
+    reference = engaged.daemon.last_result.reference
+    assert reference.turning and reference.rate > 0.0
+    assert _angle_deg(engaged.set_heading_deg(), 60.0) == pytest.approx(0.0, abs=0.5)
+
+
 def test_status_between_command_and_tick_reports_the_commanded_heading(engaged: Rig) -> None:
     engaged.daemon.command({"command": "heading", "degrees": 120.0})
     assert engaged.daemon.status()["set_heading_deg"] == pytest.approx(120.0)
