@@ -466,14 +466,14 @@ class Daemon:
         selected = self.supervisor.select(now, loop.estimator.estimate())
         # Steer by one heading source, the highest-priority healthy one; the others are watched
         # (heading monitor) but do not pull the estimate — except while the estimator rejects the
-        # steering source's readings (a jump): then the other healthy ones are heard too, so the
+        # steering source's readings by a wide margin (a jump): then the other listed healthy ones are heard, so the
         # estimator can tell a faulty jump (the others still fit: it keeps rejecting, and health
         # fails it over) from a real one (nothing else fits: it re-acquires). A rate gyro found
         # unhealthy (stuck, silent, flagged invalid) stops feeding it: the compass alone still
         # gives α, α', α''.
         supervisor = self.supervisor
         rate_valid = supervisor.rate_valid()
-        disputed = supervisor.rejecting(selected)
+        disputed = supervisor.disputed(selected)
         readings = [r for r in readings
                     if (r.measures is not Measures.HEADING or r.source == selected
                         or (disputed and r.source in supervisor.priorities and supervisor.statuses[r.source].healthy))

@@ -29,7 +29,7 @@ EVENT_HISTORY = 200
 
 # Cross-checks between the instruments, independent of the estimate (which a stuck source pulls
 # towards itself, so |r̂| or |ṙ̂| never shows the turn that would expose it): a heading that stays
-# bit-identical while the rate gyro's integral turns by more than HEADING_MOVED (+ its resolution),
+# bit-identical while the rate gyro's integral turns by more than HEADING_MOVED (+ two resolution steps),
 # or a rate gyro that stays bit-identical while the compass turns away from what that rate gives by
 # more than the compass's noise allows, is frozen (after the source's frozen_time). Each run is
 # measured from an anchor made on the first tick with an estimate, which keeps the gyro bias
@@ -39,7 +39,7 @@ EVENT_HISTORY = 200
 HEADING_MOVED = math.radians(1.0)
 RATE_CHECK_MIN = math.radians(2.0)
 RATE_CHECK_NOISE = 6.0                        # × the compass's noise (std)
-BIAS_ALLOWANCE = math.radians(0.005)          # rad/s, 18°/h
+BIAS_ALLOWANCE = math.radians(0.01)           # rad/s, 36°/h
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,6 +101,10 @@ class Supervisor:
         self._gyro_angle = 0.0
         self._gyro_last: tuple[float, float] | None = None
         self._anchors: dict[str, _Anchor] = {}
+        # The smallest change seen in each heading source's value: its real resolution (a compass
+        # giving whole degrees repeats its value through a turn of up to 1°).
+        self._steps: dict[str, float] = {}
+        self._last_values: dict[str, float] = {}
 
     def observe(self, raw: RawReading, reading: Reading | None) -> None:
         health = self.health.get(raw.source)
@@ -108,11 +112,25 @@ class Supervisor:
             health.observe(raw.time, raw.value, raw.valid)
             if raw.source == RATE_SOURCE and raw.valid and math.isfinite(raw.value):
                 self._integrate_gyro(raw, health)
+            elif raw.source != RATE_SOURCE and raw.valid and math.isfinite(raw.value):
+                self._learn_step(raw.source, raw.value)
         if reading is not None:
             if reading.measures is Measures.HEADING:
                 self.headings[reading.source] = reading.value
             elif reading.measures is Measures.RUDDER_ANGLE:
                 self.rudder_time = reading.time
+
+    def _learn_step(self, source: str, value: float) -> None:
+        last = self._last_values.get(source)
+        self._last_values[source] = value
+        if last is not None and value != last:
+            step = abs(wrap_pi(value - last))
+            if step > 0.0:
+                self._steps[source] = min(step, self._steps.get(source, math.inf))
+
+    def resolution(self, name: str) -> float:
+        """A heading source's resolution: the configured one, or the smallest change seen if coarser."""
+        return max(self.health[name].resolution, self._steps.get(name, 0.0))
 
     def _integrate_gyro(self, raw: RawReading, health: SourceHealth) -> None:
         last = self._gyro_last
@@ -157,7 +175,8 @@ class Supervisor:
                                   self._gyro_angle, None, estimate)
             if anchor is not None:
                 turned = self._gyro_angle - anchor.reference - anchor.bias * (now - anchor.time)
-                moved[name] = abs(turned) > anchor.allowance(HEADING_MOVED + health.resolution, now)
+                # Two steps of a coarse compass: a value at one step's edge may stay through a turn of one step.
+                moved[name] = abs(turned) > anchor.allowance(HEADING_MOVED + 2.0 * self.resolution(name), now)
         steering, last = self.selected, self._gyro_last
         heading = None if steering is None else self.headings.get(steering)
         anchor = self._anchor(RATE_SOURCE, self.health[RATE_SOURCE].unchanged_since, now, heading, steering, estimate)
@@ -167,9 +186,16 @@ class Supervisor:
             moved[RATE_SOURCE] = abs(turned - expected) > anchor.allowance(self.rate_check, now)
         return moved
 
-    def rejecting(self, name: str | None) -> bool:
-        """The estimator is rejecting the source's readings (a jump, or a fault not yet proven)."""
-        return name is not None and name in self.health and self.health[name].rejecting
+    def disputed(self, name: str | None) -> bool:
+        """The estimator is rejecting the source's readings by more than half the heading monitor's
+        limit: a jump, which the other compasses may confirm or refute. (A reject by less — noise,
+        or a compass coarser than its configured noise — is left to the estimator, as before.)"""
+        if name is None or name not in self.health:
+            return False
+        health = self.health[name]
+        innovation = health.last_innovation
+        return (health.rejecting and innovation is not None
+                and abs(innovation) > 0.5 * self.alarms.limits.heading_monitor_limit)
 
     def _readmit_agreeing(self, now: float) -> None:
         """A source gated out while another steered is not fed to the estimator, so no verdict

@@ -100,6 +100,7 @@ class SourceHealth:
         self._value_since: float | None = None
         self._frozen = False                       # the present run of identical values was called frozen
         self._rejects = 0
+        self._last_innovation: float | None = None  # of the latest compared reading
         self._gated_since: float | None = None     # when the reject run reached the limit
         self._last_bad: float | None = None        # latest evidence of a fault (or of not yet proven)
         self._bad_reason = TIMEOUT
@@ -148,6 +149,8 @@ class SourceHealth:
 
     def update_result(self, time: float, result: UpdateResult) -> None:
         """Feed the estimator's verdict; a reading that was not compared (innovation None) says nothing."""
+        if result.innovation is not None:
+            self._last_innovation = result.innovation
         if result.accepted:
             self.accepted(time)
         elif result.innovation is not None:
@@ -164,6 +167,11 @@ class SourceHealth:
     def rejecting(self) -> bool:
         """The estimator rejected this source's latest compared reading."""
         return self._rejects > 0
+
+    @property
+    def last_innovation(self) -> float | None:
+        """The innovation of the latest compared reading (the source's unit), None before one."""
+        return self._last_innovation
 
     @property
     def gated_out(self) -> bool:

@@ -160,3 +160,20 @@ def test_a_compass_not_among_the_heading_sources_is_never_heard(tmp_path: Path) 
     rig.step(10.0)
     assert rig.daemon.mode.value == "auto"
     assert all(reading.source != "magnetic" for reading, _ in rig.daemon.last_result.updates)
+
+
+@pytest.mark.parametrize(("vessel", "bias"), [("mariner", -0.5), ("frigate", 0.5)])
+def test_a_coarse_compass_and_a_biased_gyro_are_not_failed(tmp_path: Path, vessel: str, bias: float) -> None:
+    # A noiseless compass giving whole degrees (coarser than the configured 0.2° noise: the
+    # estimator rejects some of its readings by up to half a degree) beside a second compass, and a
+    # gyro with a large bias: neither those rejects nor the repeating value are a fault.
+    extra = (f"[sim.gyrocompass]\nnoise_deg = 0.0\nresolution_deg = 1.0\n[sim.rate_gyro]\nbias_deg_s = {bias}\n"
+             + TWO_COMPASSES)
+    rig = Rig(write_config(tmp_path, vessel=vessel, sea_state=1, extra=extra))
+    rig.step(20.0)
+    rig.command(command="engage")
+    for k in range(60):
+        rig.step(20.0)
+        if k == 10:
+            rig.command(command="adjust", degrees=90.0)
+    assert [e for e in rig.daemon.supervisor.events if e.raised and e.alarm.value != "off_heading"] == []
