@@ -127,10 +127,13 @@ class Supervisor:
             step = abs(wrap_pi(value - last))
             if step > 0.0:
                 self._steps[source] = min(step, self._steps.get(source, math.inf))
+                health = self.health.get(source)
+                if health is not None and self._steps[source] > health.resolution:
+                    health.resolution = self._steps[source]  # the estimate-based frozen check uses it too
 
     def resolution(self, name: str) -> float:
         """A heading source's resolution: the configured one, or the smallest change seen if coarser."""
-        return max(self.health[name].resolution, self._steps.get(name, 0.0))
+        return self.health[name].resolution
 
     def _integrate_gyro(self, raw: RawReading, health: SourceHealth) -> None:
         last = self._gyro_last

@@ -99,6 +99,7 @@ class SourceHealth:
         self._value: float | None = None           # latest valid value and since when it is unchanged
         self._value_since: float | None = None
         self._frozen = False                       # the present run of identical values was called frozen
+        self._evidence_since: float | None = None  # since when the expected change has said "should move", this run
         self._rejects = 0
         self._last_innovation: float | None = None  # of the latest compared reading
         self._gated_since: float | None = None     # when the reject run reached the limit
@@ -131,6 +132,7 @@ class SourceHealth:
             self._bad(time, FROZEN_VALUE)
         self._value = value
         self._value_since = time
+        self._evidence_since = None
 
     def gated(self, time: float) -> None:
         """The estimator rejected one of this source's readings."""
@@ -211,8 +213,15 @@ class SourceHealth:
         if expected_change_rate is None:
             return False
         rate = abs(expected_change_rate)
-        if (time - self._value_since >= self.frozen_time and rate >= self.frozen_min_rate
-                and rate * self.frozen_time > self.resolution):
+        # The evidence must have held for a whole frozen_time within the run: a turn that has just
+        # begun has not yet moved a coarse compass by one step.
+        if rate >= self.frozen_min_rate and rate * self.frozen_time > self.resolution:
+            if self._evidence_since is None:
+                self._evidence_since = time
+        else:
+            self._evidence_since = None
+        if (self._evidence_since is not None and time - self._evidence_since >= self.frozen_time
+                and time - self._value_since >= self.frozen_time):
             log.warning("%s: value %.6g unchanged for %.1f s at an expected change of %.3g/s",
                         self.name, self._value, time - self._value_since, rate)
             self._frozen = True

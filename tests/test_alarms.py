@@ -242,7 +242,8 @@ def test_frozen_gyrocompass_during_a_turn_but_not_when_steady():
     events = Stream(24, {"gyro_frozen": (START, END), "turn": (START, END)}).run(END + 30.0)
     assert raised(events) == [(AlarmId.HEADING_SOURCE_FAILURE, "gyrocompass")]
     up = first(events, AlarmId.HEADING_SOURCE_FAILURE, True)
-    assert "frozen value" in up.reason and START + 10.0 <= up.time <= START + 13.0
+    # frozen_time (10 s) of evidence that the value should move, from when the turn shows, + 1 s delay
+    assert "frozen value" in up.reason and START + 10.0 <= up.time <= START + 16.0
     assert first(events, AlarmId.HEADING_SOURCE_FAILURE, False).time > END
     # Frozen on a steady ship (no evidence it should change): no alarm.
     assert Stream(24, {"gyro_frozen": (START, START + 30.0)}).run(END) == []
