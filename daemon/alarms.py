@@ -327,7 +327,10 @@ class AlarmMonitor:
         if latch.good_since is None:
             latch.good_since = time
         if latch.event is None:
-            if latch.bad_since is not None and time - latch.good_since >= DIP_TOLERANCE:
+            # Not for the heading monitor: a lagging magnetic card against a gyrocompass in a short
+            # steep sea differs in bursts with sub-second gaps, which a tolerance would join up.
+            tolerance = 0.0 if alarm is AlarmId.HEADING_MONITOR else DIP_TOLERANCE
+            if latch.bad_since is not None and time - latch.good_since >= tolerance:
                 latch.bad_since = None  # good for long enough: the next fault starts its delay afresh
             return None
         latch.bad_since = None

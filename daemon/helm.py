@@ -173,7 +173,8 @@ def _kept_way_round(loop: ClosedLoop, pending: tuple[float, str | None], target:
     def turn(to: float) -> float:
         return wrap_2pi(to - here) if way == "starboard" else wrap_2pi(here - to)
 
-    return way if abs(turn(target) - turn(pending[0])) <= abs(adjustment) + 1e-9 else None
+    sense = 1.0 if way == "starboard" else -1.0
+    return way if 0.0 <= turn(pending[0]) + sense * adjustment < 2.0 * math.pi else None
 
 
 def commanded_heading(loop: ClosedLoop) -> float | None:

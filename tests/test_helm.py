@@ -66,6 +66,16 @@ def test_an_adjustment_back_past_the_ship_does_not_keep_a_full_turn(engaged: Rig
     assert _angle_deg(engaged.set_heading_deg(), 60.0) == pytest.approx(0.0, abs=0.5)
 
 
+def test_a_half_turn_adjustment_back_past_the_ship_takes_the_short_way(engaged: Rig) -> None:
+    # From about 045°: 215° to starboard (170°), then −180° makes 035°: 10° to port, not 350°
+    # to starboard (the wrap at exactly 180° once kept the way round).
+    here = engaged.set_heading_deg()
+    engaged.queue(command="heading", degrees=(here + 170.0) % 360.0, direction="starboard")
+    engaged.queue(command="adjust", degrees=-180.0)
+    engaged.step(40)
+    assert engaged.daemon.last_result.reference.rate < 0.0
+
+
 def test_status_between_command_and_tick_reports_the_commanded_heading(engaged: Rig) -> None:
     engaged.daemon.command({"command": "heading", "degrees": 120.0})
     assert engaged.daemon.status()["set_heading_deg"] == pytest.approx(120.0)
