@@ -103,6 +103,7 @@ class Supervisor:
         self._anchors: dict[str, _Anchor] = {}
         # The smallest change seen in each heading source's value: its real resolution (a compass
         # giving whole degrees repeats its value through a turn of up to 1°).
+        self._configured_resolution = {name: health.resolution for name, health in self.health.items()}
         self._steps: dict[str, float] = {}
         self._last_values: dict[str, float] = {}
 
@@ -127,13 +128,10 @@ class Supervisor:
             step = abs(wrap_pi(value - last))
             if step > 0.0:
                 self._steps[source] = min(step, self._steps.get(source, math.inf))
-                health = self.health.get(source)
-                if health is not None and self._steps[source] > health.resolution:
-                    health.resolution = self._steps[source]  # the estimate-based frozen check uses it too
-
-    def resolution(self, name: str) -> float:
-        """A heading source's resolution: the configured one, or the smallest change seen if coarser."""
-        return self.health[name].resolution
+                if source in self.health:
+                    # The configured resolution, or the smallest change seen if coarser; both
+                    # frozen checks (the estimate's and the gyro's) read it from the health.
+                    self.health[source].resolution = max(self._configured_resolution[source], self._steps[source])
 
     def _integrate_gyro(self, raw: RawReading, health: SourceHealth) -> None:
         last = self._gyro_last
@@ -179,7 +177,7 @@ class Supervisor:
             if anchor is not None:
                 turned = self._gyro_angle - anchor.reference - anchor.bias * (now - anchor.time)
                 # Two steps of a coarse compass: a value at one step's edge may stay through a turn of one step.
-                moved[name] = abs(turned) > anchor.allowance(HEADING_MOVED + 2.0 * self.resolution(name), now)
+                moved[name] = abs(turned) > anchor.allowance(HEADING_MOVED + 2.0 * health.resolution, now)
         steering, last = self.selected, self._gyro_last
         heading = None if steering is None else self.headings.get(steering)
         anchor = self._anchor(RATE_SOURCE, self.health[RATE_SOURCE].unchanged_since, now, heading, steering, estimate)
