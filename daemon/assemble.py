@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 
 from minorsky.daemon.config import WAVE_YAW_MAX_DEG, Config, ConfigError, VesselProfile
@@ -25,6 +25,7 @@ from minorsky.daemon.gains import (
 )
 from minorsky.daemon.sources import CompassCorrection, ReadingMapper
 from minorsky.daemon.lqr import design_for
+from minorsky.daemon.noise_model import calm_water_cost
 from minorsky.daemon.sea_state import SeaStateSchedule
 from minorsky.daemon.stability import Lags, UnstableGainsError, check_gains_or_raise, nomoto_to_minorsky
 from minorsky.drivers.nmea0183.source import DEFAULT_MAPPING
@@ -106,7 +107,7 @@ def filter_horizon(config: Config) -> float:
 
 def lqr_design(config: Config, profile: VesselProfile, horizon_factor: float = 1.0) -> GainDesign:
     """Second-class gains from the LQR of Koyama's cost (daemon/lqr.py), checked like any other;
-    `horizon_factor` lengthens the rate horizon of a filtered design (the sea-state schedule's levels)."""
+    `horizon_factor` scales the rate horizon of a filtered design (the sea-state schedule's levels)."""
     hull, rudder = profile.vessel, profile.rudder
     # The plain LQR for the rate horizon, and a low-pass on its rate order that cuts rudder travel
     # (lqr.design_for: the filter's time constant from the wave frequency, none for a quick hull).
@@ -178,37 +179,83 @@ def rate_filter(config: Config, profile: VesselProfile) -> float:
 SEA_STATE_STEP = 0.25   # between the sea-state schedule's horizon factors
 
 
+class LevelRefused(ValueError):
+    """A sea-state level that cannot fly: its design wants another rate filter than the one flown."""
+
+
 def sea_state_schedule(config: Config, profile: VesselProfile, designed: Gains,
                        filter_s: float) -> SeaStateSchedule | None:
-    """The second class's gain sets for heavier seas (daemon/sea_state.py), or None: off in the
-    config, gains by hand, the 'poles' design, or no rate filter (a quick hull, whose horizon is
-    not the filtered one). Each level is designed like the base one (with the rate-lag
+    """The second class's gain sets for heavier seas and calm water (daemon/sea_state.py), or None:
+    off in the config, gains by hand, the 'poles' design, or no rate filter (a quick hull, whose
+    horizon is not the filtered one). Each level is designed like the base one (with the rate-lag
     compensation) and checked with the lags, the filter and its fade-in; a level that fails, and
-    the ones above it, are left out with a warning."""
+    the ones above it, are left out with a warning. The calm level: `calm_level`."""
     c = config.control
     if not c.sea_state_schedule or c.gains is not None or c.design != "lqr" or filter_s <= 0.0:
         return None
     if lqr_design(config, profile).rate_filter <= 0.0:
         return None
     A, B = minorsky_form(profile)
+
+    def checked_level(factor: float) -> Gains:
+        design = lqr_design(config, profile, factor)
+        if design.rate_filter != filter_s:  # designed for another filter than the one flown: not this level
+            raise LevelRefused(f"designed for a {design.rate_filter:.3g} s filter, {filter_s:.3g} s flies")
+        level = rate_lag_compensated(design.gains, config.lags.rate_s)
+        check_gains_or_raise(A, B, level, lags(config), "second", filter_s, fade_in=c.rate_filter_fade_in_s > 0.0)
+        return level
+
     factors, sets = [1.0], [designed]
     steps = int(math.floor((c.sea_state_max_factor - 1.0) / SEA_STATE_STEP + 1e-9))
     for k in range(1, steps + 1):
         factor = 1.0 + k * SEA_STATE_STEP
         try:
-            design = lqr_design(config, profile, factor)
-            if design.rate_filter != filter_s:  # designed for another filter than the one flown: not this level
-                log.warning("sea-state schedule: no rate horizon × %.2f or longer (designed for a %.3g s filter, "
-                            "%.3g s flies)", factor, design.rate_filter, filter_s)
-                break
-            level = rate_lag_compensated(design.gains, config.lags.rate_s)
-            check_gains_or_raise(A, B, level, lags(config), "second", filter_s, fade_in=c.rate_filter_fade_in_s > 0.0)
-        except UnstableGainsError as err:
+            level = checked_level(factor)
+        except (UnstableGainsError, LevelRefused) as err:
             log.warning("sea-state schedule: no rate horizon × %.2f or longer (%s)", factor, err)
             break
         factors.append(factor)
         sets.append(level)
-    return SeaStateSchedule(rad(c.sea_state_reference_deg), tuple(factors), tuple(sets))
+    calm = calm_level(config, profile, filter_s, checked_level)
+    if calm is None:
+        return SeaStateSchedule(rad(c.sea_state_reference_deg), tuple(factors), tuple(sets))
+    return SeaStateSchedule(rad(c.sea_state_reference_deg), (c.sea_state_calm_factor, *factors), (calm, *sets),
+                            calm_below=rad(config.estimator.wave_yaw_deg) * CALM_MARGIN)
+
+
+CALM_MARGIN = 1.05   # σ_w within 5 % of the estimator's floor counts as calm water
+
+
+def calm_level(config: Config, profile: VesselProfile, filter_s: float,
+               checked_level: Callable[[float], Gains]) -> Gains | None:
+    """The calm-water level's gains (`control.sea_state_calm_factor` × the horizon), or None.
+
+    Only when the estimator learns σ_w above its floor (`wave_yaw_tracking` without ω0 tracking:
+    otherwise σ_w at the floor says nothing about the sea), and only where the linear model with
+    the configured sensor noise (daemon/noise_model.calm_water_cost) predicts a lower steady J for
+    the shorter horizon than for the design's: the frigate and the Mariner, not the tanker, whose
+    compass noise through its large p is what limits it in calm water."""
+    c, est = config.control, config.estimator
+    factor = c.sea_state_calm_factor
+    if factor >= 1.0 or not est.wave_yaw_tracking or est.wave_tracking:
+        return None
+    hull = profile.vessel
+    settings = estimator(config, profile).settings
+    costs = {}
+    for f in (factor, 1.0):
+        design = lqr_design(config, profile, f)
+        if design.rate_filter != filter_s:
+            return None
+        costs[f] = calm_water_cost(hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, design.gains, filter_s, settings)
+    if not costs[factor] < costs[1.0]:
+        log.info("sea-state schedule: no calm-water level (predicted steady J %.4f deg² at × %g against %.4f "
+                 "as designed: the sensors' noise, not the sea, limits this hull)", costs[factor], factor, costs[1.0])
+        return None
+    try:
+        return checked_level(factor)
+    except (UnstableGainsError, LevelRefused) as err:
+        log.warning("sea-state schedule: no calm-water level × %.2f (%s)", factor, err)
+        return None
 
 
 def controller(config: Config, profile: VesselProfile, law: str) -> SecondClassController | FirstClassController:

@@ -167,11 +167,15 @@ def cmd_check(args: argparse.Namespace) -> int:
     schedule = getattr(flown, "schedule", None)
     if schedule is not None and not failed:
         wanted = int(math.floor((config.control.sea_state_max_factor - 1.0) / assemble.SEA_STATE_STEP + 1e-9))
-        levels = ", ".join(f"{f:g}" for f in schedule.factors[1:]) or "none"
+        longer = schedule.factors[schedule.design_level + 1:]
+        levels = ", ".join(f"{f:g}" for f in longer) or "none"
         console.print(f"Sea-state schedule: above a wave-model RMS yaw of {math.degrees(schedule.reference):g}°, "
                       f"rate horizon × {levels} (each gain set checked with the lags, the filter and its fade-in)")
-        if len(schedule.factors) - 1 < wanted:
-            console.print(f"[yellow]Sea-state schedule: {wanted - len(schedule.factors) + 1} longer horizon(s) up to "
+        if schedule.calm_below is not None:
+            console.print(f"Sea-state schedule: calm water (wave-model RMS yaw ≤ {math.degrees(schedule.calm_below):.3g}°), "
+                          f"rate horizon × {schedule.factors[0]:g}, checked likewise")
+        if len(longer) < wanted:
+            console.print(f"[yellow]Sea-state schedule: {wanted - len(longer)} longer horizon(s) up to "
                           f"× {config.control.sea_state_max_factor:g} left out: they fail a stability condition.[/yellow]")
     if failed:
         console.print("[red]Unstable: the autopilot refuses to engage with these gains.[/red]")

@@ -127,6 +127,11 @@ class ControlSection(_Strict):
         2.0, ge=1, le=4, description="with sea_state_schedule: the longest rate horizon, as a multiple of the "
         "designed one (levels every 0.25)"
     )
+    sea_state_calm_factor: float = Field(
+        0.5, ge=0.25, le=1, description="with sea_state_schedule and wave_yaw_tracking: the rate horizon, as a "
+        "multiple of the designed one, while the learned wave yaw is at its floor (calm water); only for a hull "
+        "whose sensors' noise allows it (predicted at start-up; 1: no calm level)"
+    )
     rate_hz: float = Field(20.0, ge=10, le=50, description="control tick rate, Hz")
     bandwidth_rad_s: float | None = Field(
         None, gt=0, le=5, description="'poles' design: closed-loop natural frequency, rad/s (None: from the vessel)"

@@ -143,11 +143,11 @@ class SecondClassController(_RudderLaw):
                  tracking_band: float | None = None, rate_filter: float = 0.0,
                  rate_filter_fade_in: float = 0.0, schedule: SeaStateSchedule | None = None) -> None:
         super().__init__(gains, max_angle, max_rate, tracking_band)
-        if schedule is not None and schedule.gains[0] != gains:
-            raise ValueError(f"a sea-state schedule starts from the controller's gains, got {schedule.gains[0]} "
-                             f"and {gains}")
+        if schedule is not None and schedule.gains[schedule.design_level] != gains:
+            raise ValueError(f"a sea-state schedule starts from the controller's gains, got "
+                             f"{schedule.gains[schedule.design_level]} and {gains}")
         self.schedule = schedule    # None: the gains stay as they are (set by hand, or no schedule)
-        self.sea_level = 0          # index into schedule.factors
+        self.sea_level = 0 if schedule is None else schedule.design_level   # index into schedule.factors
         self._scheduled_for: float | None = None
         if not (rate_filter >= 0.0 and math.isfinite(rate_filter)):
             raise ValueError(f"rate_filter must be a finite number >= 0 s, got {rate_filter!r}")

@@ -221,10 +221,10 @@ def design_for(K: float, T: float, n1: float, *, max_angle: float, max_rate: flo
     3 seeds, engaged after 30 s: frigate SS4 J 0.079 at 7.5 °/min against 0.069 at 6.0 °/min
     here; Mariner SS4 0.073/6.8 against 0.071/5.5).
 
-    `horizon_factor` (≥ 1) lengthens a filtered design's horizon for a heavier sea (daemon/sea_state.py);
-    a design without the filter keeps its own."""
-    if not (math.isfinite(horizon_factor) and horizon_factor >= 1.0):
-        raise ValueError(f"horizon_factor must be >= 1, got {horizon_factor!r}")
+    `horizon_factor` scales a filtered design's horizon: longer for a heavier sea, shorter for calm
+    water (daemon/sea_state.py); a design without the filter keeps its own."""
+    if not (math.isfinite(horizon_factor) and horizon_factor > 0.0):
+        raise ValueError(f"horizon_factor must be > 0, got {horizon_factor!r}")
     plain = koyama_lqr(K, T, n1, rate_weight=rudder_weight * rate_horizon_for(max_angle, max_rate, wave_frequency)**2,
                        rudder_weight=rudder_weight)
     # Without the estimator's wave filter there is no wave band to keep out of the rate order.

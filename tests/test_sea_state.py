@@ -1,10 +1,13 @@
-"""The sea-state gain schedule (daemon/sea_state.py): longer rate horizons in a heavier sea.
+"""The sea-state gain schedule (daemon/sea_state.py): longer rate horizons in a heavier sea, a
+shorter one in calm water where the hull's sensors allow it.
 
-Checked: the level choice and its hysteresis, the levels assembled for each hull (designed like
-the base gains, slower with the factor, each stable with the lags, the filter and its fade-in),
-where there is no schedule, the controller switching on the estimate's σ_w, the gains command
-taking it over, and on the simulated frigate in sea state 6 that it settles on a longer horizon
-and moves the rudder less than the designed gains do.
+Checked: the level choice and its hysteresis (the calm level's too), the levels assembled for each
+hull (designed like the base gains, slower with the factor, each stable with the lags, the filter
+and its fade-in; a calm level for the frigate and the Mariner, none for the tanker), where there
+is no schedule or no calm level, the controller switching on the estimate's σ_w, the gains
+command taking it over, on the simulated frigate in sea state 6 that it settles on a longer
+horizon and moves the rudder less than the designed gains do, and in sea state 2 that it flies
+the calm level and steers with a lower J.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from minorsky.daemon.controller import ControlInput, Gains, SecondClassControlle
 from minorsky.daemon.gains import rate_lag_compensated
 from minorsky.daemon.helm import CommandError
 from minorsky.daemon.runtime import Daemon
-from minorsky.daemon.sea_state import HYSTERESIS, SeaStateSchedule
+from minorsky.daemon.sea_state import CALM_HYSTERESIS, HYSTERESIS, SeaStateSchedule
 from minorsky.daemon.simulation import SimRun, run
 from minorsky.daemon.stability import second_class_margins
 from minorsky.estimation.readings import Measures, Reading
@@ -30,6 +33,10 @@ from minorsky.estimation.readings import Measures, Reading
 REFERENCE = math.radians(2.0)
 SCHEDULE = SeaStateSchedule(REFERENCE, (1.0, 1.25, 1.5), (Gains(0.3, 3.0, 30.0), Gains(0.2, 2.5, 25.0),
                                                           Gains(0.1, 2.0, 20.0)))
+FLOOR = math.radians(1.0)
+CALM = SeaStateSchedule(REFERENCE, (0.5, 1.0, 1.25, 1.5), (Gains(0.6, 4.0, 40.0), *SCHEDULE.gains), calm_below=FLOOR)
+# Frigate and Mariner get a calm level (the noise model's verdict, tests/test_noise_model.py), the tanker none.
+CALM_HULLS = {"mariner": True, "tanker": False, "frigate": True}
 
 
 def _sigma_for(factor: float) -> float:
@@ -49,6 +56,18 @@ def test_the_level_follows_the_square_root_of_the_wave_yaw_with_hysteresis() -> 
     assert SCHEDULE.level_for(0.0, 2) == 0
 
 
+def test_the_calm_level_flies_at_the_floor_and_is_left_only_when_the_sea_has_clearly_risen() -> None:
+    assert CALM.design_level == 1 and SCHEDULE.design_level == 0
+    assert CALM.level_for(FLOOR, 1) == 0                              # at the floor: calm
+    assert CALM.level_for(1.1 * FLOOR, 1) == 1                        # above it, from the design: stays
+    assert CALM.level_for(1.1 * FLOOR, 0) == 0                        # within the band, from calm: stays
+    assert CALM.level_for(1.01 * CALM_HYSTERESIS * FLOOR, 0) == 1     # past it: the design
+    assert CALM.level_for(_sigma_for(3.0), 0) == 3                   # a big sea at once: the top level
+    assert CALM.level_for(FLOOR, 3) == 0                              # and back to calm water
+    assert CALM.level_for(_sigma_for(1.0), 2) == 1                    # the regular levels never go below the design
+    assert SCHEDULE.level_for(0.0, 0) == 0                            # no calm level: the design stays
+
+
 def test_a_schedule_must_start_at_the_design_and_ascend() -> None:
     gains = SCHEDULE.gains
     with pytest.raises(ValueError, match="ascend from 1.0"):
@@ -59,6 +78,14 @@ def test_a_schedule_must_start_at_the_design_and_ascend() -> None:
         SeaStateSchedule(REFERENCE, (1.0, 1.25), gains)
     with pytest.raises(ValueError, match="reference"):
         SeaStateSchedule(0.0, (1.0, 1.25, 1.5), gains)
+    with pytest.raises(ValueError, match="ascend from 1.0"):       # calm_below needs one factor below 1
+        SeaStateSchedule(REFERENCE, (1.0, 1.25, 1.5), gains, calm_below=FLOOR)
+    with pytest.raises(ValueError, match="ascend from 1.0"):       # and only one
+        SeaStateSchedule(REFERENCE, (0.5, 0.75, 1.0), gains, calm_below=FLOOR)
+    with pytest.raises(ValueError, match="calm_below"):
+        SeaStateSchedule(REFERENCE, CALM.factors, CALM.gains, calm_below=-1.0)
+    with pytest.raises(ValueError, match="starts from the controller's gains"):
+        SecondClassController(CALM.gains[0], max_angle=0.6, max_rate=0.05, schedule=CALM)
     with pytest.raises(ValueError, match="starts from the controller's gains"):
         SecondClassController(Gains(1.0, 1.0, 1.0), max_angle=0.6, max_rate=0.05, schedule=SCHEDULE)
 
@@ -70,8 +97,10 @@ def test_each_hull_gets_slower_checked_levels(vessel: str) -> None:
                            "estimator": {"wave_frequency_rad_s": 0.8}})
     law = assemble.controller(config, profile, "second")
     schedule = law.schedule
-    assert schedule is not None and schedule.factors == (1.0, 1.25, 1.5, 1.75, 2.0)
-    assert schedule.gains[0] == law.gains and law.horizon_factor == 1.0
+    calm = (0.5,) if CALM_HULLS[vessel] else ()
+    assert schedule is not None and schedule.factors == (*calm, 1.0, 1.25, 1.5, 1.75, 2.0)
+    assert (schedule.calm_below is not None) is CALM_HULLS[vessel]
+    assert schedule.gains[schedule.design_level] == law.gains and law.horizon_factor == 1.0
     for factor, gains in zip(schedule.factors, schedule.gains):   # each the design for its horizon, T2-compensated
         assert gains == rate_lag_compensated(assemble.lqr_design(config, profile, factor).gains, 0.5)
     A, B = assemble.minorsky_form(profile)
@@ -92,9 +121,16 @@ def test_no_schedule_without_a_filtered_design() -> None:
         config = parse_config({"vessel": "mariner", "control": control})
         assert assemble.controller(config, ship, "second").schedule is None, control
     capped = parse_config({"vessel": "mariner", "control": {"sea_state_max_factor": 1.5}})
-    assert assemble.controller(capped, ship, "second").schedule.factors == (1.0, 1.25, 1.5)
+    assert assemble.controller(capped, ship, "second").schedule.factors == (0.5, 1.0, 1.25, 1.5)
     with pytest.raises(ConfigError, match="sea_state_max_factor"):
         parse_config({"vessel": "mariner", "control": {"sea_state_max_factor": 0.5}})
+    with pytest.raises(ConfigError, match="sea_state_calm_factor"):
+        parse_config({"vessel": "mariner", "control": {"sea_state_calm_factor": 1.5}})
+    # No calm level when asked for none, or when σ_w is not learned (at its floor it says nothing of the sea).
+    for data in ({"control": {"sea_state_calm_factor": 1.0}}, {"estimator": {"wave_yaw_tracking": False}},
+                 {"estimator": {"wave_tracking": True}}):
+        schedule = assemble.controller(parse_config({"vessel": "mariner", **data}), ship, "second").schedule
+        assert schedule.calm_below is None and schedule.factors[0] == 1.0, data
 
 
 def test_the_controller_switches_gains_on_the_estimates_wave_yaw() -> None:
@@ -112,6 +148,10 @@ def test_the_controller_switches_gains_on_the_estimates_wave_yaw() -> None:
     assert law.horizon_factor == 1.25
     step(_sigma_for(1.0))
     assert law.gains == SCHEDULE.gains[0]
+    calm = SecondClassController(CALM.gains[1], max_angle=0.6, max_rate=0.05, rate_filter=2.0, schedule=CALM)
+    assert calm.horizon_factor == 1.0 and calm.sea_level == 1           # starts at the design, not in calm water
+    calm.step(ControlInput(0.01, 0.0, 0.0, rudder_angle=0.0, wave_yaw_std=FLOOR), 0.05)
+    assert calm.gains == CALM.gains[0] and calm.horizon_factor == 0.5
 
 
 def test_the_estimate_carries_the_wave_models_sigma() -> None:
@@ -124,11 +164,12 @@ def test_the_estimate_carries_the_wave_models_sigma() -> None:
     assert estimate.wave_yaw_std == pytest.approx(math.radians(config.estimator.wave_yaw_start_deg))
 
 
-def _frigate_ss6(schedule: bool) -> dict:
+def _frigate_ss6(schedule: bool, sea_state: int = 6, wave_frequency: float = 0.79, seed: int = 2,
+                 calm_factor: float = 0.5) -> dict:
     profile = load_vessel(CONFIG_DIR / "vessels" / "frigate.toml")
-    data = {"vessel": "frigate", "estimator": {"wave_frequency_rad_s": 0.79},
-            "control": {"sea_state_schedule": schedule},
-            "sim": {"seed": 2, "sea_state": 6, "duration_s": 400.0, "engage_time_s": 30.0,
+    data = {"vessel": "frigate", "estimator": {"wave_frequency_rad_s": wave_frequency},
+            "control": {"sea_state_schedule": schedule, "sea_state_calm_factor": calm_factor},
+            "sim": {"seed": seed, "sea_state": sea_state, "duration_s": 400.0, "engage_time_s": 30.0,
                     "wind_rudder_deg": 0.0, "course_change_deg": 0.0}}
     law = {}
 
@@ -146,6 +187,19 @@ def test_in_a_heavy_sea_the_frigate_holds_its_rudder_longer() -> None:
     assert designed["factor"] == 1.0 and scheduled["factor"] >= 1.5
     assert scheduled["travel"] < 0.85 * designed["travel"], (scheduled, designed)
     assert scheduled["J"] < 1.1 * designed["J"], (scheduled, designed)
+
+
+def test_in_calm_water_the_frigate_steers_tighter_on_the_calm_level() -> None:
+    """Sea state 2 (wave yaw 0.14° RMS, the learned σ_w on its 1° floor): the calm level (× 0.5)
+    flies, and J falls by more than 5 % against the designed horizon (bench, 3 seeds: 0.0551 →
+    0.0492 deg²) at a travel still below pypilot basic's (5.05 °/min in the bench)."""
+    costs = {}
+    for factor in (0.5, 1.0):
+        runs = [_frigate_ss6(True, sea_state=2, wave_frequency=1.24, seed=seed, calm_factor=factor) for seed in (1, 2)]
+        costs[factor] = (sum(r["J"] for r in runs) / 2, max(r["travel"] for r in runs), {r["factor"] for r in runs})
+    assert costs[0.5][2] == {0.5} and costs[1.0][2] == {1.0}, costs
+    assert costs[0.5][0] < 0.95 * costs[1.0][0], costs
+    assert costs[0.5][1] < 5.0, costs
 
 
 def test_gains_by_command_take_over_from_the_schedule(tmp_path: Path) -> None:
@@ -193,5 +247,5 @@ def test_a_level_that_fails_a_stability_condition_is_left_out_with_the_ones_abov
     monkeypatch.setattr(assemble, "check_gains_or_raise", strict)
     with caplog.at_level("WARNING", logger="minorsky.daemon.assemble"):
         law = assemble.controller(config, profile, "second")
-    assert law.schedule.factors == (1.0, 1.25)
+    assert law.schedule.factors == (0.5, 1.0, 1.25)
     assert "no rate horizon × 1.50 or longer" in caplog.text

@@ -39,8 +39,11 @@ def test_a_stuck_rate_gyro_is_found_by_the_compass_and_left_out(tmp_path: Path) 
     fed = [reading.source for reading, _ in rig.daemon.last_result.updates]
     assert "rate_gyro" not in fed  # found unhealthy: its readings no longer reach the estimator
     # Steered on the compass alone, the ship makes the new course and holds it (before the fix
-    # it swung on past 250° with the rudder hard over).
+    # it swung on past 250° with the rudder hard over); 20 s on, the rudder is back near the helm
+    # the sea needs (the last of the turn's counter-rudder, 10° at 180 s, has gone by then).
     assert abs(rig.true_heading_deg() - 85.0) < 2.0
+    rig.step(20.0)
+    assert abs(rig.true_heading_deg() - 85.0) < 1.0
     assert abs(math.degrees(rig.vessel.truth().rudder)) < 10.0
 
 
