@@ -83,6 +83,7 @@ class _StateCollector:
 LATER_KEYS: dict[tuple[str, str], Any] = {
     ("control", "rate_filter_fade_in_s"): 0.0,   # the rate filter was in from the first tick
     ("control", "sea_state_schedule"): False,    # the designed gains flew in every sea
+    ("control", "sea_state_calm_factor"): 1.0,   # no calm-water level: the design flew in calm water
 }
 
 

@@ -227,6 +227,11 @@ def test_a_recording_made_before_the_schedule_replays_without_it() -> None:
     recorded = parse_config({"vessel": "mariner"}).model_dump(mode="json")
     del recorded["control"]["sea_state_schedule"]
     assert parse_config(recorded_config(recorded)).control.sea_state_schedule is False
+    # One made with the schedule but before its calm level replays without the calm level.
+    recorded = parse_config({"vessel": "mariner"}).model_dump(mode="json")
+    del recorded["control"]["sea_state_calm_factor"]
+    replayed = parse_config(recorded_config(recorded)).control
+    assert replayed.sea_state_schedule is True and replayed.sea_state_calm_factor == 1.0
 
 
 def test_a_level_that_fails_a_stability_condition_is_left_out_with_the_ones_above(monkeypatch, caplog) -> None:
