@@ -21,6 +21,7 @@ from minorsky.estimation import HeadingEstimate
 from minorsky.estimation.angles import wrap_pi
 from minorsky.estimation.health import SourceHealth, SourceSelector, SourceStatus, SourceSwitch
 from minorsky.estimation.readings import Measures, Reading
+from minorsky.estimation.results import UpdateResult
 
 log = logging.getLogger(__name__)
 
@@ -198,6 +199,18 @@ class Supervisor:
         return (health.rejecting and innovation is not None
                 and abs(innovation) > 0.5 * self.alarms.limits.heading_monitor_limit)
 
+    def _rejected_alike(self, reading: Reading, update: UpdateResult) -> bool:
+        """A compass heard only while the steering one is disputed, rejected although it agrees
+        with the steering compass (within half the heading monitor's limit): the two are rejected
+        alike, so it is the estimate that is off (a lagging card after a long turn), not this
+        witness, and the reject is not held against it. (A witness that disagrees is judged.)"""
+        steering = self.selected
+        if (update.accepted or reading.measures is not Measures.HEADING or steering is None
+                or reading.source == steering or steering not in self.headings):
+            return False
+        agree = 0.5 * self.alarms.limits.heading_monitor_limit
+        return abs(wrap_pi(reading.value - self.headings[steering])) < agree
+
     def _readmit_agreeing(self, now: float) -> None:
         """A source gated out while another steered is not fed to the estimator, so no verdict
         could clear it: once it agrees with the steering source again (within half the heading
@@ -236,7 +249,7 @@ class Supervisor:
                    rudder_angle: float | None, tick_duration: float | None, tick_period: float) -> list[AlarmEvent]:
         for reading, update in result.updates:
             health = self.health.get(reading.source)
-            if health is not None:
+            if health is not None and not self._rejected_alike(reading, update):
                 health.update_result(reading.time, update)
         control = result.control_input
         order = result.order if orders_gear else None

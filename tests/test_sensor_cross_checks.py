@@ -180,3 +180,26 @@ def test_a_coarse_compass_and_a_biased_gyro_are_not_failed(tmp_path: Path, vesse
         if k == 10:
             rig.command(command="adjust", degrees=90.0)
     assert [e for e in rig.daemon.supervisor.events if e.raised and e.alarm.value != "off_heading"] == []
+
+
+def test_a_healthy_witness_rejected_alike_with_the_steering_card_is_not_failed(tmp_path: Path) -> None:
+    """Steering by a magnetic compass (its card lags), the gyrocompass second. After 300 s of a
+    STANDBY circle in a 10° wind the engage stops the swing; the estimate falls behind the lagging
+    card, so the card is disputed and the gyrocompass heard — and rejected too, although it agrees
+    with the card. Both rejected alike: the estimate is off, not the witness (it was failed as
+    "gated out repeatedly" 17 s after the engage)."""
+    extra = ('wind_rudder_deg = 10.0\nwind_step_time_s = 120.0\n[sim.rate_gyro]\nbias_deg_s = 0.03\n'
+             '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["magnetic", "gyrocompass"]\n')
+    rig = Rig(write_config(tmp_path, vessel="frigate", extra=extra))
+    rig.step(20.0)
+    rig.command(command="engage")
+    rig.step(80.0)
+    rig.command(command="standby")
+    rig.step(300.0)
+    assert abs(math.degrees(rig.vessel.truth().rate)) > 0.5          # circling when AUTO takes over
+    rig.command(command="engage")
+    rig.step(60.0)
+    raised = [(e.alarm.value, e.source) for e in rig.daemon.supervisor.events if e.raised]
+    assert ("heading_source_failure", "gyrocompass") not in raised, raised
+    assert rig.status("gyrocompass").healthy
+    assert rig.daemon.supervisor.selected == "magnetic"
