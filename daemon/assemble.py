@@ -26,7 +26,7 @@ from minorsky.daemon.gains import (
 from minorsky.daemon.sources import CompassCorrection, ReadingMapper
 from minorsky.daemon.lqr import design_for
 from minorsky.daemon.noise_model import calm_water_cost
-from minorsky.daemon.sea_state import SeaStateSchedule
+from minorsky.daemon.sea_state import CALM_HYSTERESIS, SeaStateSchedule
 from minorsky.daemon.stability import Lags, UnstableGainsError, check_gains_or_raise, nomoto_to_minorsky
 from minorsky.drivers.nmea0183.source import DEFAULT_MAPPING
 from minorsky.drivers.sim.params import (
@@ -231,29 +231,38 @@ def calm_level(config: Config, profile: VesselProfile, filter_s: float,
     """The calm-water level's gains (`control.sea_state_calm_factor` × the horizon), or None.
 
     Only when the estimator learns σ_w above its floor (`wave_yaw_tracking` without ω0 tracking:
-    otherwise σ_w at the floor says nothing about the sea), and only where the linear model with
-    the configured sensor noise (daemon/noise_model.calm_water_cost) predicts a lower steady J for
-    the shorter horizon than for the design's: the frigate and the Mariner, not the tanker, whose
-    compass noise through its large p is what limits it in calm water."""
+    otherwise σ_w at the floor says nothing about the sea), when that floor is calm water (below
+    `sea_state_reference_deg` with both margins, so it never stands in for a heavier sea's level),
+    and only where the linear model with the configured sensor noise (daemon/noise_model.
+    calm_water_cost; no lags in it, so the gains are compared before the T2 compensation) predicts
+    a lower steady J for the shorter horizon than for the design's: the frigate and the Mariner,
+    not the tanker, whose compass noise through its large p is what limits it in calm water. A
+    level that cannot be designed, predicted or checked is left out with a log line; the rest of
+    the schedule flies."""
     c, est = config.control, config.estimator
     factor = c.sea_state_calm_factor
     if factor >= 1.0 or not est.wave_yaw_tracking or est.wave_tracking:
         return None
+    if rad(est.wave_yaw_deg) * CALM_MARGIN * CALM_HYSTERESIS >= rad(c.sea_state_reference_deg):
+        log.info("sea-state schedule: no calm-water level (the wave model's floor, %g°, is not below the "
+                 "schedule's reference, %g°)", est.wave_yaw_deg, c.sea_state_reference_deg)
+        return None
     hull = profile.vessel
     settings = estimator(config, profile).settings
     costs = {}
-    for f in (factor, 1.0):
-        design = lqr_design(config, profile, f)
-        if design.rate_filter != filter_s:
-            return None
-        costs[f] = calm_water_cost(hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, design.gains, filter_s, settings)
-    if not costs[factor] < costs[1.0]:
-        log.info("sea-state schedule: no calm-water level (predicted steady J %.4f deg² at × %g against %.4f "
-                 "as designed: the sensors' noise, not the sea, limits this hull)", costs[factor], factor, costs[1.0])
-        return None
     try:
+        for f in (factor, 1.0):
+            design = lqr_design(config, profile, f)
+            if design.rate_filter != filter_s:
+                raise LevelRefused(f"designed for a {design.rate_filter:.3g} s filter, {filter_s:.3g} s flies")
+            costs[f] = calm_water_cost(hull.nomoto_K, hull.nomoto_T, hull.norrbin_n1, design.gains, filter_s,
+                                       settings, rudder_weight=c.rudder_weight)
+        if not costs[factor] < costs[1.0]:
+            log.info("sea-state schedule: no calm-water level (predicted steady J %.4f deg² at × %g against %.4f "
+                     "as designed: the sensors' noise, not the sea, limits this hull)", costs[factor], factor, costs[1.0])
+            return None
         return checked_level(factor)
-    except (UnstableGainsError, LevelRefused) as err:
+    except (UnstableGainsError, LevelRefused, ValueError) as err:   # LinAlgError is a ValueError
         log.warning("sea-state schedule: no calm-water level × %.2f (%s)", factor, err)
         return None
 

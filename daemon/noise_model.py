@@ -154,7 +154,7 @@ def predict_course_keeping(ship: NoisyShip, gains: Gains, rate_filter: float,
 
 
 def calm_water_cost(K: float, T: float, n1: float, gains: Gains, rate_filter: float,
-                    settings: EstimatorSettings) -> float:
+                    settings: EstimatorSettings, rudder_weight: float = KOYAMA_RUDDER_WEIGHT) -> float:
     """Predicted steady J (deg²) of `gains` in calm water as the daemon believes its sensors to be:
     no waves, the wave model at its floor (`settings.wave_yaw_std_limits[0]`), each sensor as noisy
     as the estimator is configured to take it, at typical rates (compass 10 Hz, gyro 20 Hz, rudder
@@ -165,4 +165,4 @@ def calm_water_cost(K: float, T: float, n1: float, gains: Gains, rate_filter: fl
         compass_std=settings.heading_std, gyro_std=settings.rate_std, rudder_sensor_std=settings.rudder_std,
         est_compass_std=settings.heading_std, est_gyro_std=settings.rate_std,
         yaw_accel_psd=settings.yaw_accel_noise, disturbance_psd=settings.disturbance_noise)
-    return predict_course_keeping(ship, gains, rate_filter).koyama_cost
+    return predict_course_keeping(ship, gains, rate_filter, rudder_weight).koyama_cost

@@ -63,9 +63,26 @@ class Assembly:
     mapper: ReadingMapper
 
 
-def build(config_path: Path, learned: dict[str, float] | None = None) -> Assembly:
-    """Load, validate and assemble; raises ConfigError or UnstableGainsError and builds nothing else."""
+def running_config(fresh: Config, running: Config) -> Config:
+    """`fresh` with what applies only after a restart as it runs in `running`: the estimator, the
+    simulator, the daemon's RESTART_SECTIONS and the alarms' RESTART_ALARM_KEYS."""
+    return fresh.model_copy(update={
+        "estimator": running.estimator, "sim": running.sim,
+        "daemon": fresh.daemon.model_copy(update={key: getattr(running.daemon, key) for key in RESTART_SECTIONS}),
+        "alarms": fresh.alarms.model_copy(update={key: getattr(running.alarms, key) for key in RESTART_ALARM_KEYS}),
+    })
+
+
+def build(config_path: Path, learned: dict[str, float] | None = None, running: Config | None = None) -> Assembly:
+    """Load, validate and assemble; raises ConfigError or UnstableGainsError and builds nothing else.
+
+    With `running` (a reload) what applies only after a restart is taken from it before anything
+    is designed (`running_config`): the gains and the sea-state schedule are designed for the
+    estimator that keeps running (its wave frequency, its learned σ_w and floor), not for one the
+    file names but nothing runs."""
     config = load_config(config_path)
+    if running is not None:
+        config = running_config(config, running)
     profile = load_vessel(vessel_path(config, config_path))
     law = config.control.law
     A, B = assemble.minorsky_form(profile)
@@ -375,8 +392,10 @@ class Daemon:
     def reload(self) -> None:
         """SIGHUP: apply the new config only if all of it validates; otherwise keep the old one."""
         self.notifier.reloading()
+        old = self.assembly
         try:
-            fresh = build(self.config_path)
+            on_file = load_config(self.config_path)
+            fresh = build(self.config_path, running=old.config)
         except (ConfigError, UnstableGainsError) as err:
             log.error("reload refused, keeping the running config: %s", err)
             self.notifier.ready()
@@ -385,26 +404,18 @@ class Daemon:
             log.exception("reload refused, keeping the running config: building %s failed", self.config_path)
             self.notifier.ready()
             return
-        old = self.assembly
         changed = [f"daemon.{key}" for key in RESTART_SECTIONS
-                   if getattr(old.config.daemon, key) != getattr(fresh.config.daemon, key)]
+                   if getattr(old.config.daemon, key) != getattr(on_file.daemon, key)]
         changed += [f"alarms.{key}" for key in RESTART_ALARM_KEYS
-                    if getattr(old.config.alarms, key) != getattr(fresh.config.alarms, key)]
+                    if getattr(old.config.alarms, key) != getattr(on_file.alarms, key)]
         changed += [section for section in ("estimator", "sim")
-                    if getattr(old.config, section) != getattr(fresh.config, section)]
+                    if getattr(old.config, section) != getattr(on_file, section)]
         if changed:
-            # Drivers, links, the recorder and the estimator keep running as they are.
+            # Drivers, links, the recorder and the estimator keep running as they are, and the new
+            # gains were designed for them (build's `running`).
             log.warning("reload: %s changed and apply only after a restart", ", ".join(changed))
-        # The config that now runs: the new one, but with what applies only after a restart as it
-        # was; the recording and the status name this one, so a replay flies what flew.
-        running = fresh.config.model_copy(update={
-            "estimator": old.config.estimator, "sim": old.config.sim,
-            "daemon": fresh.config.daemon.model_copy(
-                update={key: getattr(old.config.daemon, key) for key in RESTART_SECTIONS}),
-            "alarms": fresh.config.alarms.model_copy(
-                update={key: getattr(old.config.alarms, key) for key in RESTART_ALARM_KEYS}),
-        })
-        fresh.config = running
+        # fresh.config is the one that now runs: the new one, with what applies only after a
+        # restart as it was; the recording and the status name it, so a replay flies what flew.
         # Keep what the running estimator knows and the set heading; take the new gains and limits.
         fresh.loop.estimator = old.loop.estimator
         fresh.loop.rudder_angle = old.loop.rudder_angle

@@ -1,10 +1,10 @@
 """The linear closed loop with the sensors' noise (daemon/noise_model.py).
 
-Checked: the stationary covariance is what the loop's own dynamics produce (an exact discrete
-simulation of the same linear system), noisier sensors cost more, unstable gains cost infinitely,
-the calm-water verdict per hull (a shorter horizon pays on the frigate, not on the tanker), and
-the prediction against the simulated tanker in sea state 2 after its engage transient (the bench
-cell where the waves are negligible: sim 0.0472 deg² against 0.0473 predicted).
+Checked: the stationary covariance is what the loop's own dynamics keep (an exact discrete
+simulation of the same linear system: the Lyapunov arithmetic, not the model), noisier sensors and
+a heavier sea cost more, unstable gains cost infinitely, the calm-water verdict per hull (a
+shorter horizon pays on the frigate and the Mariner, not on the tanker), and the model against
+the simulator: the frigate's noise-only J in sea state 2 within a factor of two of the prediction.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ def test_a_config_that_fails_to_build_is_refused_and_the_helm_steers_on(
     rig = engaged(tmp_path)
     before = rig.daemon.assembly
 
-    def failing_build(path: Path, learned: object = None) -> runtime.Assembly:
+    def failing_build(path: Path, learned: object = None, running: object = None) -> runtime.Assembly:
         raise ValueError("wave_yaw_std_limits must be (low, high)")  # what a bad section once raised
 
     monkeypatch.setattr(runtime, "build", failing_build)
@@ -57,4 +57,28 @@ def test_restart_only_keys_keep_their_running_values_after_a_reload(
     assert running.alarms.off_heading_limit_deg == 9.0
     for key in ("daemon.record_budget_mb", "alarms.frozen_time_s", "estimator"):
         assert key in caplog.text
+    assert rig.daemon.mode is runtime.Mode.AUTO
+
+
+def test_a_reload_designs_for_the_estimator_that_keeps_running(tmp_path: Path) -> None:
+    """The estimator applies only after a restart, so the reloaded gains and sea-state schedule are
+    designed for the running one: a file that turns σ_w learning on (the running estimator keeps
+    a fixed σ_w, at the floor in any sea) must not bring in the calm-water level, and a new wave
+    frequency in the file must not move the gains."""
+    path = write_config(tmp_path, vessel="frigate")
+    text = path.read_text()
+    path.write_text(text.replace("[estimator]\n", "[estimator]\nwave_yaw_tracking = false\n"))
+    rig = Rig(path)
+    rig.step(20.0)
+    rig.command(command="engage")
+    rig.step(5.0)
+    before = rig.daemon.assembly.loop.controller
+    assert before.schedule.calm_below is None                        # no σ_w learning: no calm level
+    path.write_text(text.replace("wave_frequency_rad_s = 0.95", "wave_frequency_rad_s = 0.6"))
+    rig.daemon.reload()
+    after = rig.daemon.assembly.loop.controller
+    assert rig.daemon.assembly.config.estimator.wave_yaw_tracking is False
+    assert after.schedule.calm_below is None and after.schedule.factors[0] == 1.0
+    assert after.gains == before.gains and after.rate_filter == before.rate_filter
+    rig.step(5.0)
     assert rig.daemon.mode is runtime.Mode.AUTO

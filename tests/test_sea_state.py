@@ -27,7 +27,7 @@ from minorsky.daemon.helm import CommandError
 from minorsky.daemon.runtime import Daemon
 from minorsky.daemon.sea_state import CALM_HYSTERESIS, HYSTERESIS, SeaStateSchedule
 from minorsky.daemon.simulation import SimRun, run
-from minorsky.daemon.stability import second_class_margins
+from minorsky.daemon.stability import UnstableGainsError, second_class_margins
 from minorsky.estimation.readings import Measures, Reading
 
 REFERENCE = math.radians(2.0)
@@ -254,3 +254,23 @@ def test_a_level_that_fails_a_stability_condition_is_left_out_with_the_ones_abov
         law = assemble.controller(config, profile, "second")
     assert law.schedule.factors == (0.5, 1.0, 1.25)
     assert "no rate horizon × 1.50 or longer" in caplog.text
+
+
+def test_no_calm_level_where_the_floor_is_no_calm_sea_or_its_design_fails(tmp_path: Path, caplog) -> None:
+    frigate = load_vessel(CONFIG_DIR / "vessels" / "frigate.toml")
+    # A floor of 3° is above the 2° reference: at it the schedule wants × 1.25, and a calm level
+    # would override that with the busiest horizon.
+    high_floor = parse_config({"vessel": "frigate", "estimator": {"wave_yaw_deg": 3.0}})
+    schedule = assemble.controller(high_floor, frigate, "second").schedule
+    assert schedule.calm_below is None and schedule.factors[0] == 1.0
+    # A hull whose half-horizon design is unstable keeps the rest of its schedule and its start-up.
+    odd = tmp_path / "odd.toml"
+    odd.write_text('[vessel]\nname = "Odd"\nlength_m = 100.0\nspeed_mps = 8.0\nnomoto_K = 0.01\nnomoto_T = 1.0\n'
+                   'norrbin_n1 = -0.3\n[rudder]\nmax_deg = 35.0\nrate_deg_s = 3.0\nsteering = "rate"\n', encoding="utf-8")
+    config = parse_config({"vessel": str(odd)})
+    with pytest.raises(UnstableGainsError, match="unstable"):
+        assemble.lqr_design(config, load_vessel(odd), 0.5)          # the calm design itself fails
+    with caplog.at_level("WARNING", logger="minorsky.daemon.assemble"):
+        law = assemble.controller(config, load_vessel(odd), "second")
+    assert law.schedule is not None and law.schedule.calm_below is None and law.schedule.factors[0] == 1.0
+    assert "no calm-water level" in caplog.text
