@@ -24,17 +24,22 @@ def save_learned(state_dir: Path, values: dict[str, float]) -> None:
     """Replace the learned values; a crash leaves either the old file or the new one, never half."""
     state_dir.mkdir(parents=True, exist_ok=True)
     payload = {"version": VERSION, "values": {k: v for k, v in values.items() if math.isfinite(v)}}
-    fd, temp = tempfile.mkstemp(prefix=".learned.", dir=state_dir)
+    _write_atomically(state_dir / STATE_FILE, payload)
+
+
+def _write_atomically(path: Path, payload: dict[str, Any]) -> None:
+    """Temp file, fsync, rename, fsync of the directory: the old file or the new one, never half."""
+    fd, temp = tempfile.mkstemp(prefix=f".{path.stem}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             json.dump(payload, handle, indent=2)
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(temp, state_dir / STATE_FILE)
+        os.replace(temp, path)
     except BaseException:
         Path(temp).unlink(missing_ok=True)
         raise
-    directory = os.open(state_dir, os.O_RDONLY)
+    directory = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(directory)  # the rename itself must reach the disk
     finally:
@@ -87,3 +92,42 @@ def _number(raw: Any) -> float | None:
     except OverflowError:
         return None
     return value if math.isfinite(value) else None
+
+
+# --- the run marker: did the last run end cleanly? --------------------------------------------
+RUN_FILE = "running.json"
+
+
+def mark_running(state_dir: Path, started: str, fault: str | None = None) -> None:
+    """Note that a run is under way (and, with `fault`, what ended it); `clear_running` at a clean stop.
+
+    A marker found at the next start says the run before it did not stop cleanly: an internal
+    fault (named), a kill (the systemd watchdog, SIGKILL) or a power loss."""
+    state_dir.mkdir(parents=True, exist_ok=True)
+    payload: dict[str, Any] = {"version": VERSION, "started": started}
+    if fault is not None:
+        payload["fault"] = fault
+    _write_atomically(state_dir / RUN_FILE, payload)
+
+
+def clear_running(state_dir: Path) -> None:
+    (state_dir / RUN_FILE).unlink(missing_ok=True)
+
+
+def previous_run(state_dir: Path) -> str | None:
+    """How the previous run ended, if not cleanly (a sentence for the alarm), else None."""
+    path = state_dir / RUN_FILE
+    try:
+        data: Any = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, RecursionError) as err:
+        return f"the previous run did not stop cleanly (its marker {path} is unreadable: {err})"
+    if not isinstance(data, dict):
+        return f"the previous run did not stop cleanly (its marker {path} is not a record)"
+    started = data.get("started") if isinstance(data.get("started"), str) else "an unknown time"
+    fault = data.get("fault")
+    if isinstance(fault, str) and fault:
+        return f"the previous run (started {started[:40]}) ended on an internal fault: {fault[:300]}"
+    return (f"the previous run (started {started[:40]}) did not stop cleanly "
+            "(killed, the systemd watchdog, or a power loss)")

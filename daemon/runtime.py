@@ -11,6 +11,7 @@ import queue
 import signal
 import threading
 import time
+from datetime import datetime, timezone
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ from minorsky.daemon.closed_loop import ClosedLoop, TickResult
 from minorsky.daemon.commands import CommandServer, PendingCommand
 from minorsky.daemon.config import Config, ConfigError, VesselProfile, load_config, load_vessel, vessel_path
 from minorsky.daemon.notify import SystemdNotifier
-from minorsky.daemon.persistence import load_learned, save_learned
+from minorsky.daemon.persistence import clear_running, load_learned, mark_running, previous_run, save_learned
 from minorsky.daemon.recorder import FlightRecorder
 from minorsky.daemon.recording import TickRecording, new_run_id, open_recorder, recorded_setup
 from minorsky.daemon.snapshot import AutopilotLimits, TickSnapshot
@@ -48,6 +49,7 @@ RESTART_SECTIONS = ("drivers", "steering_gear", "nmea", "nmea_output", "can", "m
                     "state_dir", "record_dir", "record_file_mb", "record_budget_mb", "record_flush_s", "record_file_s",
                     "record_state_s", "heading_sources", "heading_timeout_s", "rate_timeout_s")
 RESTART_ALARM_KEYS = ("frozen_time_s", "max_consecutive_rejects", "recovery_time_s")
+RESTART_SOURCE = "restart"   # the watchdog alarm's source for a previous run that did not stop cleanly
 STATUS_LOG_EVERY = 10  # status intervals between status lines in the log (journal)
 RECORDER_CLOSE_TIMEOUT_S = 10.0  # at shutdown: room for the footer and a slow fsync
 
@@ -136,6 +138,7 @@ class Daemon:
         self.last_result: TickResult | None = None
         self._stop_requested = False
         self._reload_requested = False
+        self._restart_alarm = False   # the previous run's unclean end is alarmed (_report_previous_run)
         config = self.assembly.config
         self.supervisor = Supervisor(config, self.assembly.profile)
         self.last_tick_duration: float | None = None
@@ -189,18 +192,53 @@ class Daemon:
             self.commands.start()
         for output in self.outputs:
             output.start()
+        self._report_previous_run()
         self._stall_watch = threading.Thread(target=self._watch_for_stalls, name="loop-watchdog", daemon=True)
         self._stall_watch.start()
         self.notifier.ready()
         self.notifier.status("STANDBY")
         log.info("minorsky running in STANDBY: %s, %s", self.config_path, self.assembly.profile.vessel.name)
+        started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        self._mark_run(started)
+        clean = False
         try:
             self._loop()
+            clean = True
+        except Exception as err:
+            # The process ends with it (systemd restarts the daemon, in STANDBY); the marker tells
+            # the next start what happened, so the owner gets an alarm rather than a silent STANDBY.
+            self._mark_run(started, fault=f"{type(err).__name__}: {err}")
+            raise
         finally:
             self._shutdown()
             for signum, handler in self._previous_handlers.items():
                 signal.signal(signum, handler)
+            if clean and self.state_dir is not None:
+                try:
+                    clear_running(self.state_dir)
+                except OSError as err:
+                    log.error("cannot remove the run marker in %s: %s", self.state_dir, err)
         return 0
+
+    def _mark_run(self, started: str, fault: str | None = None) -> None:
+        """The run marker in state_dir (persistence.mark_running); an unwritable disk is logged, never fatal."""
+        if self.state_dir is None:
+            return
+        try:
+            mark_running(self.state_dir, started, fault)
+        except OSError as err:
+            log.error("cannot write the run marker in %s: %s", self.state_dir, err)
+
+    def _report_previous_run(self) -> None:
+        """A run that did not stop cleanly before this one raises the watchdog alarm (source
+        "restart") until the helm is next taken out of STANDBY: the autopilot dropped out."""
+        if self.state_dir is None:
+            return
+        previous = previous_run(self.state_dir)
+        if previous is not None:
+            log.error("%s; started in STANDBY", previous)
+            self.supervisor.alarms.report(AlarmId.WATCHDOG, RESTART_SOURCE, True, f"{previous}; started in STANDBY")
+            self._restart_alarm = True
 
     def _loop(self) -> None:
         period = self.timing.period
@@ -492,6 +530,10 @@ class Daemon:
         result = loop.tick_readings(now, dt, readings)
         self.last_result = result
         steering_modes.steer(self, now, result)
+        if (self._restart_alarm and self.mode is not Mode.STANDBY
+                and self.supervisor.alarms.is_raised(AlarmId.WATCHDOG, RESTART_SOURCE)):
+            self.supervisor.alarms.report(AlarmId.WATCHDOG, RESTART_SOURCE, False, f"taken out of STANDBY ({self.mode.value})")
+            self._restart_alarm = False
         steering = self.mode in (Mode.AUTO, Mode.TRACK)
         events = self.supervisor.after_tick(now, result, engaged=steering,
                                             orders_gear=steering and self.no_heading_since is None,
