@@ -111,7 +111,17 @@ def mark_running(state_dir: Path, started: str, fault: str | None = None) -> Non
 
 
 def clear_running(state_dir: Path) -> None:
-    (state_dir / RUN_FILE).unlink(missing_ok=True)
+    """Remove the marker (a clean stop); the directory is fsynced, so a power loss just after
+    does not bring it back."""
+    path = state_dir / RUN_FILE
+    if not path.exists():
+        return
+    path.unlink(missing_ok=True)
+    directory = os.open(state_dir, os.O_RDONLY)
+    try:
+        os.fsync(directory)
+    finally:
+        os.close(directory)
 
 
 def previous_run(state_dir: Path) -> str | None:

@@ -210,14 +210,21 @@ class Daemon:
             self._mark_run(started, fault=f"{type(err).__name__}: {err}")
             raise
         finally:
-            self._shutdown()
-            for signum, handler in self._previous_handlers.items():
-                signal.signal(signum, handler)
-            if clean and self.state_dir is not None:
-                try:
-                    clear_running(self.state_dir)
-                except OSError as err:
-                    log.error("cannot remove the run marker in %s: %s", self.state_dir, err)
+            try:
+                self._shutdown()
+            except Exception as err:
+                if clean:
+                    self._mark_run(started, fault=f"at the stop: {type(err).__name__}: {err}")
+                    clean = False
+                raise
+            finally:
+                for signum, handler in self._previous_handlers.items():
+                    signal.signal(signum, handler)
+                if clean and self.state_dir is not None:
+                    try:
+                        clear_running(self.state_dir)
+                    except OSError as err:
+                        log.error("cannot remove the run marker in %s: %s", self.state_dir, err)
         return 0
 
     def _mark_run(self, started: str, fault: str | None = None) -> None:
@@ -428,14 +435,26 @@ class Daemon:
             log.error("cannot save learned values in %s: %s", self.state_dir, err)
 
     def reload(self) -> None:
-        """SIGHUP: apply the new config only if all of it validates; otherwise keep the old one."""
+        """SIGHUP: apply the new config only if all of it validates, both as the next start will
+        build it and with what applies only after a restart as it runs now; otherwise keep the old one."""
         self.notifier.reloading()
         old = self.assembly
         try:
-            on_file = load_config(self.config_path)
-            fresh = build(self.config_path, running=old.config)
+            # As the next start will build it: a reload must not accept a file the daemon cannot start with.
+            on_file = build(self.config_path).config
         except (ConfigError, UnstableGainsError) as err:
             log.error("reload refused, keeping the running config: %s", err)
+            self.notifier.ready()
+            return
+        except Exception:  # noqa: BLE001 — a reload must never stop the helm; logged with its traceback
+            log.exception("reload refused, keeping the running config: building %s failed", self.config_path)
+            self.notifier.ready()
+            return
+        try:
+            fresh = build(self.config_path, running=old.config)
+        except (ConfigError, UnstableGainsError) as err:
+            log.error("reload refused, keeping the running config: with the running estimator and drivers "
+                      "(they change only at a restart) %s", err)
             self.notifier.ready()
             return
         except Exception:  # noqa: BLE001 — a reload must never stop the helm; logged with its traceback

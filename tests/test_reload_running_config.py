@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from minorsky.daemon import runtime
+from minorsky.daemon.stability import UnstableGainsError
 
 from fake_clock_rig import Rig, write_config
 
@@ -82,3 +83,23 @@ def test_a_reload_designs_for_the_estimator_that_keeps_running(tmp_path: Path) -
     assert after.gains == before.gains and after.rate_filter == before.rate_filter
     rig.step(5.0)
     assert rig.daemon.mode is runtime.Mode.AUTO
+
+
+def test_a_reload_refuses_a_file_the_next_start_could_not_build(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """Judged only with the running estimator, a file whose own [estimator] gives unstable gains
+    was accepted, and the next restart refused to start: no autopilot. The fast boat with a 3 s
+    heading lag is stable for the running wave frequency (0.15 rad/s), not for the file's 0.95."""
+    path = write_config(tmp_path, vessel="fast_boat")
+    on_file = path.read_text() + "[lags]\nheading_s = 3.0\n"
+    path.write_text(on_file.replace("wave_frequency_rad_s = 0.95", "wave_frequency_rad_s = 0.15"))
+    rig = Rig(path)
+    rig.step(2.0)
+    before = rig.daemon.assembly
+    path.write_text(on_file)
+    with pytest.raises(UnstableGainsError):
+        runtime.build(path)                                          # what the next start would meet
+    with caplog.at_level(logging.ERROR, logger="minorsky.daemon.runtime"):
+        rig.daemon.reload()
+    assert rig.daemon.assembly is before
+    assert "reload refused" in caplog.text and "unstable" in caplog.text

@@ -44,7 +44,17 @@ def test_the_marker_says_how_the_previous_run_ended(tmp_path: Path) -> None:
 
 def test_a_clean_stop_leaves_no_marker_and_the_next_start_no_alarm(tmp_path: Path) -> None:
     config = write_config(tmp_path)
-    Daemon(config, notifier=RecordingNotifier(), duration=0.5).run()
+    first = Daemon(config, notifier=RecordingNotifier(), duration=0.5)
+    marked = []
+    real_tick = first.tick
+
+    def tick(now: float, dt: float):
+        marked.append((tmp_path / "state" / RUN_FILE).exists())
+        return real_tick(now, dt)
+
+    first.tick = tick  # type: ignore[method-assign]
+    first.run()
+    assert marked and all(marked)                                       # marked while it ran
     assert not (tmp_path / "state" / RUN_FILE).exists()
     daemon = Daemon(config, notifier=RecordingNotifier(), duration=0.5)
     daemon.run()
@@ -75,7 +85,10 @@ def test_an_internal_fault_is_alarmed_at_the_next_start_until_the_helm_is_taken(
         wait_for(lambda: _restart_alarm(daemon) is not None, 5)
         seen["reason"] = _restart_alarm(daemon)
         seen["mode"] = daemon.mode
+        seen["marked"] = (tmp_path / "state" / RUN_FILE).exists()   # this run is marked while it runs
         wait_for(lambda: ready_to_engage(daemon), 10)
+        time.sleep(3.0)
+        seen["still_up_in_standby"] = _restart_alarm(daemon) is not None and daemon.mode is Mode.STANDBY
         daemon.command({"command": "engage"})
         wait_for(lambda: _restart_alarm(daemon) is None, 5)
         seen["cleared"] = _restart_alarm(daemon) is None
@@ -87,8 +100,22 @@ def test_an_internal_fault_is_alarmed_at_the_next_start_until_the_helm_is_taken(
     daemon.run()
     worker.join(timeout=5)
     assert "internal fault: ZeroDivisionError: float division by zero" in str(seen["reason"])
-    assert seen["mode"] is Mode.STANDBY and seen["cleared"] is True
+    assert seen["mode"] is Mode.STANDBY and seen["marked"] is True
+    assert seen["still_up_in_standby"] is True and seen["cleared"] is True
     assert not (tmp_path / "state" / RUN_FILE).exists()                 # this run stopped cleanly
+
+
+def test_a_fault_at_the_stop_is_named_at_the_next_start(tmp_path: Path) -> None:
+    config = write_config(tmp_path)
+    daemon = Daemon(config, notifier=RecordingNotifier(), duration=0.5)
+
+    def failing_release() -> None:
+        raise OSError("gear link gone")
+
+    daemon.gear.release = failing_release  # type: ignore[method-assign]
+    with pytest.raises(OSError):
+        daemon.run()
+    assert "at the stop: OSError: gear link gone" in previous_run(tmp_path / "state")
 
 
 def test_a_run_killed_without_a_word_is_alarmed_too_and_an_unwritable_state_dir_is_not_fatal(
