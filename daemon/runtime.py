@@ -434,33 +434,30 @@ class Daemon:
         except OSError as err:  # a full or read-only disk must never stop the steering
             log.error("cannot save learned values in %s: %s", self.state_dir, err)
 
+    def _reload_build(self, running: Config | None, context: str) -> Assembly | None:
+        """build() for a reload, or None with the reason logged: the running config stays."""
+        try:
+            return build(self.config_path, running=running)
+        except (ConfigError, UnstableGainsError) as err:
+            log.error("reload refused, keeping the running config: %s%s", context, err)
+        except Exception:  # noqa: BLE001 — a reload must never stop the helm; logged with its traceback
+            log.exception("reload refused, keeping the running config: building %s %sfailed", self.config_path, context)
+        return None
+
     def reload(self) -> None:
         """SIGHUP: apply the new config only if all of it validates, both as the next start will
         build it and with what applies only after a restart as it runs now; otherwise keep the old one."""
         self.notifier.reloading()
         old = self.assembly
-        try:
-            # As the next start will build it: a reload must not accept a file the daemon cannot start with.
-            on_file = build(self.config_path).config
-        except (ConfigError, UnstableGainsError) as err:
-            log.error("reload refused, keeping the running config: %s", err)
+        # As the next start will build it (a reload must not accept a file the daemon cannot start
+        # with), then with what changes only at a restart as it runs now.
+        as_next_start = self._reload_build(None, "")
+        fresh = None if as_next_start is None else self._reload_build(
+            old.config, "with the running estimator and drivers (they change only at a restart) ")
+        if as_next_start is None or fresh is None:
             self.notifier.ready()
             return
-        except Exception:  # noqa: BLE001 — a reload must never stop the helm; logged with its traceback
-            log.exception("reload refused, keeping the running config: building %s failed", self.config_path)
-            self.notifier.ready()
-            return
-        try:
-            fresh = build(self.config_path, running=old.config)
-        except (ConfigError, UnstableGainsError) as err:
-            log.error("reload refused, keeping the running config: with the running estimator and drivers "
-                      "(they change only at a restart) %s", err)
-            self.notifier.ready()
-            return
-        except Exception:  # noqa: BLE001 — a reload must never stop the helm; logged with its traceback
-            log.exception("reload refused, keeping the running config: building %s failed", self.config_path)
-            self.notifier.ready()
-            return
+        on_file = as_next_start.config
         changed = [f"daemon.{key}" for key in RESTART_SECTIONS
                    if getattr(old.config.daemon, key) != getattr(on_file.daemon, key)]
         changed += [f"alarms.{key}" for key in RESTART_ALARM_KEYS
