@@ -321,6 +321,7 @@ def estimator(config: Config, profile: VesselProfile, initial_gyro_bias: float =
             # ∝ T: the Kalman scan in docs/steering-benchmark.md (J is lowest near 1e-5·T on all four hulls).
             disturbance_noise=est.disturbance_psd_per_T * profile.vessel.nomoto_T,
             gate=est.gate_chi2,
+            soft_gate=est.soft_gate_chi2,
             wave_filter=est.wave_filter,
             wave_frequency=est.wave_frequency_rad_s,
             wave_damping=est.wave_damping,

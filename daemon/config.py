@@ -188,7 +188,15 @@ class EstimatorSection(_Strict):
         2.0, gt=0, le=20, description="with wave_yaw_tracking: the wave model's RMS yaw until the first estimate "
         "(~18 s), deg; a wide start costs little, a narrow one lets the first minute's wave yaw into the rudder"
     )
-    gate_chi2: float = Field(10.83, gt=1, le=1000, description="innovation gate (1 dof χ²; 10.83 is p = 0.001)")
+    gate_chi2: float = Field(
+        100.0, gt=1, le=1000, description="innovation gate: a reading with y²/S above this is rejected (1 dof χ²; "
+        "100 is a 10σ innovation: a spike, a swapped or jammed sensor)"
+    )
+    soft_gate_chi2: float = Field(
+        10.83, gt=1, le=1000, description="above this (up to gate_chi2) a reading's variance is raised so that its "
+        "y²/S is this: a bounded update (1 dof χ²; 10.83 is p = 0.001). A seaway's large wave groups pass it; "
+        "equal to gate_chi2 rejects them instead, as before"
+    )
     heading_noise_deg: float = Field(0.2, gt=0, le=20, description="heading measurement noise, deg")
     rate_noise_deg_s: float = Field(0.05, gt=0, le=10, description="rate gyro noise, deg/s")
     rudder_noise_deg: float = Field(0.2, gt=0, le=10, description="rudder feedback noise, deg")
@@ -214,6 +222,24 @@ class EstimatorSection(_Strict):
         2e-9, ge=0, le=1e-3, description="process-noise PSD on the yaw acceleration, rad²/s³ (unmodelled yaw "
         "moments beyond the disturbance random walk); lower gives a smoother rate estimate"
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _soft_gate_follows_a_tighter_gate(cls, data: Any) -> Any:
+        # A config (or a recording) written before the soft gate, with a gate tighter than the soft
+        # gate's default, keeps its meaning: one gate, readings past it rejected.
+        if isinstance(data, dict) and "soft_gate_chi2" not in data and isinstance(data.get("gate_chi2"), (int, float)):
+            default = cls.model_fields["soft_gate_chi2"].default
+            if data["gate_chi2"] < default:
+                data = {**data, "soft_gate_chi2": data["gate_chi2"]}
+        return data
+
+    @model_validator(mode="after")
+    def _soft_gate_inside_gate(self) -> EstimatorSection:
+        if self.soft_gate_chi2 > self.gate_chi2:
+            raise ValueError(f"soft_gate_chi2 ({self.soft_gate_chi2:g}) must be at most gate_chi2 "
+                             f"({self.gate_chi2:g}): readings between the two are down-weighted, above gate_chi2 rejected")
+        return self
 
     @model_validator(mode="after")
     def _learned_range_not_empty(self) -> EstimatorSection:

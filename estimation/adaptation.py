@@ -6,8 +6,8 @@ wrong frequency, an unmodelled sensor lag), y² runs far above S, the gate start
 normal readings and the filter, starved, diverges. Matching R to the innovations (Mehra 1972;
 the Sage–Husa estimator) treats what the model cannot explain as noise instead: the estimate
 leans on the model, stays consistent and does not chase it. R is only ever raised above the
-configured value (scale ≥ 1), and each y² is capped at the gate so that a spike, which the gate
-rejects anyway, cannot raise it.
+configured value (scale ≥ 1), and each y² is capped at the soft gate (the NIS above which the
+estimator bounds a reading's pull) so that a spike cannot raise it.
 """
 
 from __future__ import annotations

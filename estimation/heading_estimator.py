@@ -13,7 +13,9 @@ rudder: the compass sees ψ_lf + ψ_w, the rate gyro r + ψ̇_w + b (one bias: o
 Updates are sequential and scalar, each at its reading's own time (Reading.time is when it was
 valid): a reading older than the state (latency, or a fresher reading went first) is compared
 with the retrodicted state, H·F(age)⁻¹, up to `max_reading_age`. Heading innovations are wrapped
-into (−π, π]. NIS = y²/S above `gate` is rejected and counted in `rejected[source]`. After
+into (−π, π]. NIS = y²/S above `gate` is rejected and counted in `rejected[source]`; above
+`soft_gate` (and up to `gate`) the reading is used with its variance raised so that its NIS is
+`soft_gate` — its pull on the state is bounded — and counted in `downweighted[source]`. After
 `reacquire_after` consecutive rejects from one source, if no other source of the same quantity
 was accepted meanwhile, the covariance of what it observes (ψ_lf and the wave states for a
 compass, b for a rate gyro) is reset to its initial value and that reading is taken ungated
@@ -70,6 +72,7 @@ class HeadingEstimator(KalmanKernel):
         self._rudder: float | None = None
         self._rudder_var = self.settings.rudder_std**2
         self.rejected: dict[str, int] = {}
+        self.downweighted: dict[str, int] = {}
         self.reacquired: dict[str, int] = {}
         self._reject_run: dict[str, tuple[int, float]] = {}  # source → (consecutive rejects, since)
         self._last_accepted: dict[Measures, dict[str, float]] = {Measures.HEADING: {}, Measures.RATE: {}}
@@ -160,10 +163,24 @@ class HeadingEstimator(KalmanKernel):
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
             logger.debug("%s: %s rejected, innovation %.4g, NIS %.3g", source, measures.value, y, nis)
             return UpdateResult(accepted=False, innovation=y, nis=nis)
+        downweighted = nis > self.settings.soft_gate
+        if downweighted:
+            # R raised so that S = y²/soft_gate: the pull, √soft_gate·σ at the soft gate, falls as 1/y
+            # beyond it (a constant Huber pull measured worse on the fast boat: SS6 J 0.96 → 1.9).
+            self.downweighted[source] = self.downweighted.get(source, 0) + 1
+            raised = y * y / self.settings.soft_gate
+            var += raised - s
+            s = raised
         if self._waves is not None and self._time >= self._waves_from:
+            # The whole residual, also of a down-weighted reading: the tracker must see the sea's tails.
             self._track_waves(measures, y, nominal)
         self._correct(measures, y, s, var)
         self._accepted(measures, source)
+        if downweighted and run is not None:
+            # A run that began with a rejected reading goes on while the readings stay past the soft
+            # gate: a sensor's jump whose R the noise adaptation has since raised is still a jump, and
+            # is re-acquired as before. A seaway's runs begin inside the gate, so they start none.
+            self._reject_run[source] = (run[0] + 1, run[1])
         return UpdateResult(accepted=True, innovation=y, nis=nis)
 
     @property
@@ -270,7 +287,7 @@ class HeadingEstimator(KalmanKernel):
         noise = self._noise.get(source)
         if noise is None and self.settings.noise_adaptation_readings > 0:
             s = self.settings
-            noise = self._noise[source] = NoiseScale(s.noise_adaptation_readings, s.max_noise_scale, s.gate)
+            noise = self._noise[source] = NoiseScale(s.noise_adaptation_readings, s.max_noise_scale, s.soft_gate)
         return noise
 
     def _other_source_accepted(self, measures: Measures, source: str, since: float) -> bool:

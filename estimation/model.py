@@ -53,8 +53,16 @@ class EstimatorSettings:
     disturbance_noise: float = 1e-4              # rad²/s: random walk of δ_d; also soaks up K, T errors
     gyro_bias_noise: float = 1e-11               # rad²/s³: random walk of the rate-gyro bias
 
-    # Chi-square gate on the normalised innovation squared y²/S (1 dof; 10.83 is p = 0.001).
-    gate: float = 10.83
+    # Chi-square gates on the normalised innovation squared y²/S (1 dof). Above `gate` a reading is
+    # rejected (100: a 10σ innovation — a spike, a swapped or jammed sensor). Between `soft_gate`
+    # (10.83, p = 0.001) and `gate` it is used with its variance raised so that y²/S = soft_gate:
+    # a bounded update, whose pull falls as 1/y past the soft gate. A seaway on a quick hull puts a
+    # few per cent of the innovations past p = 0.001 (the narrow wave model against a broad sea);
+    # rejecting them let the state coast through every large wave group (fast boat SS4 J 1.27 →
+    # 0.36 deg², docs/steering-benchmark.md). A run of rejects that goes on past the soft gate still
+    # counts towards `reacquire_after`.
+    gate: float = 100.0
+    soft_gate: float = 10.83
     # After this many consecutive rejects from one source, and no other source of the same
     # quantity accepted meanwhile, the covariance of what it observes is reset and the next
     # reading is taken ungated (re-acquisition after a real jump, e.g. a compass swap).
@@ -108,7 +116,7 @@ class EstimatorSettings:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"EstimatorSettings.{name} must be positive and finite, got {value!r}")
-        for name in ("gate", "max_prediction_gap", "max_reading_age"):  # math.inf switches them off
+        for name in ("gate", "soft_gate", "max_prediction_gap", "max_reading_age"):  # math.inf switches them off
             value = getattr(self, name)
             if not value > 0.0:
                 raise ValueError(f"EstimatorSettings.{name} must be positive (inf: off), got {value!r}")
@@ -128,6 +136,8 @@ class EstimatorSettings:
             raise ValueError(f"EstimatorSettings.wave_yaw_margin must be > 0, got {self.wave_yaw_margin!r}")
         if not (math.isfinite(self.wave_adaptation_time) and self.wave_adaptation_time > 0.0):
             raise ValueError(f"EstimatorSettings.wave_adaptation_time must be > 0, got {self.wave_adaptation_time!r}")
+        if not self.soft_gate <= self.gate:
+            raise ValueError(f"EstimatorSettings.soft_gate ({self.soft_gate!r}) must be at most gate ({self.gate!r})")
         if self.reacquire_after < 1:
             raise ValueError(f"EstimatorSettings.reacquire_after must be >= 1, got {self.reacquire_after!r}")
 

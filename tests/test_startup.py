@@ -58,8 +58,10 @@ def test_engaging_at_power_on_in_a_seaway_does_not_swing_a_quick_hull() -> None:
     # Seed 5 is the worst of six in the steering bench's startup cell.
     capped = _max_swing_deg(_power_on_sea(5))
     uncapped = _max_swing_deg(_power_on_sea(5, initial_disturbance_yaw_accel_deg_s2=100.0))
-    assert uncapped > 25.0  # the failure the cap mends
-    assert capped < 15.0
+    # The failure the cap mends (35° with the old hard gate at p = 0.001; 15° since readings past it
+    # are down-weighted rather than rejected, estimation/model.py).
+    assert uncapped > 12.0
+    assert capped < 10.0 and capped < 0.6 * uncapped
 
 
 def test_the_simulation_engages_at_the_configured_time() -> None:
