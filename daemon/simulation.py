@@ -170,6 +170,7 @@ def run(spec: SimRun, progress: Callable[[float], None] | None = None) -> SimRes
     trace = {name: table[:, column] for column, name in enumerate(TRACE_COLUMNS)}
     summary = _summary(config, spec, trace, scenario, course_target, wall, truth_source is not None)
     summary["rejected_readings"] = dict(loop.estimator.rejected)
+    summary["downweighted_readings"] = dict(loop.estimator.downweighted)
     return SimResult(summary=summary, trace=trace)
 
 

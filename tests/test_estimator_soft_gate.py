@@ -89,6 +89,9 @@ def test_a_quick_hull_in_a_seaway_keeps_its_readings_and_steers_far_better(caplo
     new_rejected = sum(new.summary["rejected_readings"].values())
     # 3 s of 10 Hz compass and 20 Hz gyro: the single gate threw away a few per cent of them.
     assert old_rejected > 100 and new_rejected < 0.05 * old_rejected
+    # Used, not thrown away (fewer than were rejected: a state that no longer coasts predicts better).
+    assert sum(new.summary["downweighted_readings"].values()) > 0.3 * old_rejected
+    assert not old.summary["downweighted_readings"]
     assert new.summary["koyama_cost"] < 0.5 * old.summary["koyama_cost"]
 
 
