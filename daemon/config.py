@@ -195,7 +195,7 @@ class EstimatorSection(_Strict):
     soft_gate_chi2: float = Field(
         10.83, gt=1, le=1000, description="above this (up to gate_chi2) a reading's variance is raised so that its "
         "y²/S is this: a bounded update (1 dof χ²; 10.83 is p = 0.001). A seaway's large wave groups pass it; "
-        "equal to gate_chi2 rejects them instead, as before"
+        "equal to gate_chi2 rejects them instead, as before. With gate_chi2 set and this not, it equals gate_chi2"
     )
     heading_noise_deg: float = Field(0.2, gt=0, le=20, description="heading measurement noise, deg")
     rate_noise_deg_s: float = Field(0.05, gt=0, le=10, description="rate gyro noise, deg/s")
@@ -225,13 +225,11 @@ class EstimatorSection(_Strict):
 
     @model_validator(mode="before")
     @classmethod
-    def _soft_gate_follows_a_tighter_gate(cls, data: Any) -> Any:
-        # A config (or a recording) written before the soft gate, with a gate tighter than the soft
-        # gate's default, keeps its meaning: one gate, readings past it rejected.
-        if isinstance(data, dict) and "soft_gate_chi2" not in data and isinstance(data.get("gate_chi2"), (int, float)):
-            default = cls.model_fields["soft_gate_chi2"].default
-            if data["gate_chi2"] < default:
-                data = {**data, "soft_gate_chi2": data["gate_chi2"]}
+    def _one_gate_when_only_the_gate_is_given(cls, data: Any) -> Any:
+        # A config (or a recording) written before the soft gate that sets gate_chi2 keeps its
+        # meaning: one gate, readings past it rejected. Both default: the two levels.
+        if isinstance(data, dict) and "gate_chi2" in data and "soft_gate_chi2" not in data:
+            data = {**data, "soft_gate_chi2": data["gate_chi2"]}
         return data
 
     @model_validator(mode="after")

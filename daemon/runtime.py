@@ -539,6 +539,9 @@ class Daemon:
         supervisor = self.supervisor
         rate_valid = supervisor.rate_valid()
         disputed = supervisor.disputed(selected)
+        # While disputed, the steering compass's doubtful readings are rejected, not down-weighted:
+        # they must not drag the estimate towards the jump before the others have their say.
+        loop.estimator.strict_sources = frozenset((selected,)) if disputed and selected is not None else frozenset()
         readings = [r for r in readings
                     if (r.measures is not Measures.HEADING or r.source == selected
                         or (disputed and r.source in supervisor.priorities and supervisor.statuses[r.source].healthy))

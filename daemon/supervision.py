@@ -189,14 +189,16 @@ class Supervisor:
         return moved
 
     def disputed(self, name: str | None) -> bool:
-        """The estimator is rejecting the source's readings by more than half the heading monitor's
-        limit: a jump, which the other compasses may confirm or refute. (A reject by less — noise,
-        or a compass coarser than its configured noise — is left to the estimator, as before.)"""
+        """The estimator is rejecting (or only down-weighting) the source's readings by more than half
+        the heading monitor's limit: a jump, which the other compasses may confirm or refute. (A
+        reject by less — noise, or a compass coarser than its configured noise — is left to the
+        estimator, as before.) Down-weighted counts too: in a seaway on a quick hull R has been
+        raised so far that a 15–25° jump stays inside the hard gate, and would be followed."""
         if name is None or name not in self.health:
             return False
         health = self.health[name]
         innovation = health.last_innovation
-        return (health.rejecting and innovation is not None
+        return (health.doubted and innovation is not None
                 and abs(innovation) > 0.5 * self.alarms.limits.heading_monitor_limit)
 
     def _rejected_alike(self, reading: Reading, update: UpdateResult) -> bool:

@@ -18,7 +18,8 @@ from minorsky.estimation.reference import ReferenceHeadingEstimator
 
 
 def random_readings(seed: int, count: int) -> list[Reading]:
-    """An irregular multi-rate sequence crossing north, with a few spikes that the gate rejects."""
+    """An irregular multi-rate sequence crossing north, with a few spikes that the gate rejects and
+    offsets of 1–2.5° that fall between the soft gate and the gate (down-weighted)."""
     rng = np.random.default_rng(seed)
     readings, time, heading = [], 0.0, math.radians(354.0)
     readings.append(Reading("gyrocompass", Measures.HEADING, heading, time))
@@ -28,8 +29,11 @@ def random_readings(seed: int, count: int) -> list[Reading]:
         kind = k % 4
         if kind == 0:
             value = heading + math.radians(float(rng.normal(0.0, 0.3)))
-            if rng.uniform() < 0.05:
+            odd = rng.uniform()
+            if odd < 0.05:
                 value += math.radians(25.0)  # spike
+            elif odd < 0.15:
+                value += math.radians(float(rng.uniform(1.0, 2.5)))  # between the gates
             std = None if rng.uniform() < 0.7 else math.radians(0.5)
             latency = float(rng.choice([0.0, 0.05, 0.075]))  # older than the state: retrodicted
             readings.append(Reading("gyrocompass", Measures.HEADING, wrap_2pi(value), time - latency, std))
@@ -55,6 +59,7 @@ def test_fast_path_equals_filterpy_on_a_reading_sequence(wave_filter: bool, n1: 
         np.testing.assert_allclose(fast.state, reference.state, rtol=0.0, atol=1e-9)
         np.testing.assert_allclose(fast.covariance, reference.covariance, rtol=0.0, atol=1e-9 * scale)
     assert fast.rejected == reference.rejected and fast.rejected.get("gyrocompass", 0) > 0
+    assert fast.downweighted == reference.downweighted and fast.downweighted.get("gyrocompass", 0) > 0
     assert fast.time == reference.time
     if adapt:  # the wave model was retuned on the way, in both alike
         assert fast.wave_model == pytest.approx(reference.wave_model, rel=1e-9)

@@ -70,6 +70,8 @@ def test_the_soft_gate_may_not_lie_past_the_gate() -> None:
         EstimatorSettings(gate=10.0, soft_gate=20.0)
     with pytest.raises(ConfigError, match="soft_gate_chi2"):
         parse_config({"vessel": "fast_boat", "estimator": {"gate_chi2": 10.0, "soft_gate_chi2": 20.0}})
+    with pytest.raises(ConfigError, match="soft_gate_chi2"):
+        parse_config({"vessel": "fast_boat", "estimator": {"soft_gate_chi2": 200.0}})  # past the default gate
 
 
 def _fast_boat_sea_state_4(seed: int, **estimator: Any) -> dict[str, Any]:
@@ -87,7 +89,7 @@ def test_a_quick_hull_in_a_seaway_keeps_its_readings_and_steers_far_better(caplo
     new = run(SimRun(parse_config(_fast_boat_sea_state_4(1)), FAST_BOAT))
     old_rejected = sum(old.summary["rejected_readings"].values())
     new_rejected = sum(new.summary["rejected_readings"].values())
-    # 3 s of 10 Hz compass and 20 Hz gyro: the single gate threw away a few per cent of them.
+    # 300 s of a 10 Hz compass and a 20 Hz gyro: the single gate threw away a few per cent of them.
     assert old_rejected > 100 and new_rejected < 0.05 * old_rejected
     # Used, not thrown away (fewer than were rejected: a state that no longer coasts predicts better).
     assert sum(new.summary["downweighted_readings"].values()) > 0.3 * old_rejected
@@ -95,10 +97,14 @@ def test_a_quick_hull_in_a_seaway_keeps_its_readings_and_steers_far_better(caplo
     assert new.summary["koyama_cost"] < 0.5 * old.summary["koyama_cost"]
 
 
-def test_a_config_with_a_tighter_gate_than_the_soft_gate_keeps_one_gate() -> None:
-    # Written before the soft gate existed: gate_chi2 = 6 alone meant "reject past 6".
-    config = parse_config({"vessel": "fast_boat", "estimator": {"gate_chi2": 6.0}})
+@pytest.mark.parametrize("gate", [6.0, 10.83, 20.0])
+def test_a_config_that_sets_only_the_gate_keeps_one_gate(gate: float) -> None:
+    # Written before the soft gate existed (and every recording made then: its config dump has
+    # gate_chi2 and no soft_gate_chi2): gate_chi2 alone meant "reject past it".
+    config = parse_config({"vessel": "fast_boat", "estimator": {"gate_chi2": gate}})
     settings = assemble.estimator(config, FAST_BOAT).settings
-    assert settings.gate == settings.soft_gate == 6.0
+    assert settings.gate == settings.soft_gate == gate
     default = assemble.estimator(parse_config({"vessel": "fast_boat"}), FAST_BOAT).settings
     assert (default.soft_gate, default.gate) == (10.83, 100.0)
+    both = parse_config({"vessel": "fast_boat", "estimator": {"gate_chi2": 50.0, "soft_gate_chi2": 9.0}})
+    assert (both.estimator.soft_gate_chi2, both.estimator.gate_chi2) == (9.0, 50.0)

@@ -1,0 +1,49 @@
+"""A steering compass that jumps on a quick hull in a seaway is still disputed and failed over.
+
+There the noise adaptation has raised the compass's R so far that a 15° jump stays inside the
+estimator's hard gate (10σ): its readings are only down-weighted, and before the dispute counted
+down-weighted readings the daemon never heard the other compass and followed the jump (15° off
+course, only the heading monitor raised). Fake-clock daemon (tests/fake_clock_rig.py)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from fake_clock_rig import Rig, write_config
+
+TWO_COMPASSES = '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]\n'
+
+
+def _fast_boat_in_sea_state_4(tmp_path: Path) -> Rig:
+    path = write_config(tmp_path, vessel="fast_boat", sea_state=4, extra=TWO_COMPASSES)
+    # The rig's wave frequency is the Mariner's; the boat's own comes from the profile's default.
+    path.write_text(path.read_text().replace("wave_frequency_rad_s = 0.95\n", ""), encoding="utf-8")
+    rig = Rig(path)
+    rig.step(20.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    rig.step(40.0)
+    return rig
+
+
+def test_a_jump_inside_the_hard_gate_is_disputed_and_failed_over(tmp_path: Path) -> None:
+    rig = _fast_boat_in_sea_state_4(tmp_path)
+    supervisor, estimator = rig.daemon.supervisor, rig.daemon.assembly.loop.estimator
+    set_heading = math.degrees(rig.daemon.assembly.loop.set_heading_value)
+    rejected_before = estimator.rejected.get("gyrocompass", 0)
+    rig.filters.append(lambda source, value: (value + math.radians(15.0)) % (2 * math.pi)
+                       if source == "gyrocompass" else value)
+    disputed_ticks, worst = 0, 0.0
+    for k in range(1200):  # 60 s
+        rig.step(0.05)
+        disputed_ticks += supervisor.disputed(supervisor.selected)
+        if k > 600:
+            worst = max(worst, abs(rig.true_heading_deg() - set_heading))
+    assert disputed_ticks > 0
+    assert supervisor.selected == "magnetic"
+    assert rig.status("gyrocompass").reason == "gated out repeatedly"
+    assert "heading_source_failure" in supervisor.active()
+    # While disputed its doubtful readings were rejected, not down-weighted (they did not drag the estimate).
+    assert estimator.rejected.get("gyrocompass", 0) - rejected_before >= supervisor.health["gyrocompass"].max_consecutive_rejects
+    assert worst < 3.0  # the wave yaw is 3.8° RMS; the jump was 15°
+    assert not estimator.strict_sources  # the dispute is over: the magnetic compass steers
