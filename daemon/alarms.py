@@ -63,6 +63,12 @@ class AlarmLimits:
     # in a turn at rate r they differ by r × the lag difference with nothing wrong, so the limit
     # grows by |r| × this (at 3°/s, 7.5°); on a steady course it is the limit itself.
     heading_monitor_lag: float = 2.5
+    # The two sources' difference is low-passed over this (s) before it is compared: a magnetic
+    # card's damping makes it differ from a gyrocompass by the wave yaw's fast part (on a 12 m boat
+    # in SS4–6 ±3.5–5° at 1.7 rad/s, 24–44 % of the time past 5° with nothing wrong), which hid a
+    # 10° offset (the difference kept dipping under the limit) and, joined up, would be a false
+    # alarm. 2 s passes a real offset ~1.4–2.2 s later and leaves a fifth of that wave part.
+    heading_monitor_filter: float = 2.0
     heading_source_delay: float = 1.0      # the source health has its own timeouts
     rate_gyro_delay: float = 1.0
     no_heading_delay: float = 0.0
@@ -240,6 +246,8 @@ class AlarmMonitor:
         self._last_overrun_tick: float | None = None
         self._start: float | None = None
         self._reported: dict[tuple[AlarmId, str | None], _Check] = {}
+        # The heading monitor's low-passed difference: (pair compared, difference rad, time).
+        self._monitored: tuple[tuple[str, str], float, float] | None = None
 
     @property
     def limits(self) -> AlarmLimits:
@@ -282,7 +290,7 @@ class AlarmMonitor:
         starting = time - self._start < lim.startup_time  # SourceHealth needs its recovery time first
         checks: list[tuple[AlarmId, str | None, _Check, float]] = [
             (AlarmId.OFF_HEADING, None, self._off_heading(inputs), lim.off_heading_delay),
-            (AlarmId.HEADING_MONITOR, None, self._heading_monitor(inputs), lim.heading_monitor_delay),
+            (AlarmId.HEADING_MONITOR, None, self._heading_monitor(time, inputs), lim.heading_monitor_delay),
         ]
         for alarm, statuses, delay in ((AlarmId.HEADING_SOURCE_FAILURE, inputs.heading_statuses, lim.heading_source_delay),
                                        (AlarmId.RATE_GYRO_FAILURE, inputs.rate_statuses, lim.rate_gyro_delay)):
@@ -355,16 +363,28 @@ class AlarmMonitor:
             return _Check(True, f"off heading {_deg(abs(alpha))} to {_side(alpha)}", f"limit {_lim(limit)}")
         return _Check(False, f"heading error {_deg(abs(alpha))} within {_lim(limit)}")
 
-    def _heading_monitor(self, inp: AlarmInputs) -> _Check:
+    def _heading_monitor(self, time: float, inp: AlarmInputs) -> _Check:
         if not inp.headings:
+            self._monitored = None
             return _UNKNOWN
         statuses = inp.heading_statuses or {}
         order = self.priorities if self.priorities is not None else list(inp.headings)
         usable = [n for n in order if n in inp.headings and (n not in statuses or statuses[n].healthy)]
         if len(usable) < 2:
+            self._monitored = None
             return _UNKNOWN
         first, second = usable[:2]
-        difference = abs(wrap_pi(inp.headings[first] - inp.headings[second]))
+        raw = wrap_pi(inp.headings[first] - inp.headings[second])
+        filtered = raw
+        previous = self._monitored
+        tau = self.limits.heading_monitor_filter
+        if previous is not None and previous[0] == (first, second) and tau > 0.0 and time > previous[2]:
+            weight = 1.0 - math.exp(-(time - previous[2]) / tau)
+            filtered = wrap_pi(previous[1] + weight * wrap_pi(raw - previous[1]))
+        elif previous is not None and previous[0] == (first, second) and tau > 0.0:
+            filtered = previous[1]   # the same time again (an extra evaluate): no new step
+        self._monitored = ((first, second), filtered, time)
+        difference = abs(filtered)
         limit = self.limits.heading_monitor_limit
         text = f"{first} and {second} differ by {_deg(difference)}"
         if inp.turn_rate is not None and math.isfinite(inp.turn_rate):

@@ -337,6 +337,9 @@ class AlarmsSection(_Strict):
     heading_monitor_delay_s: float = Field(10.0, ge=0, le=600, description="... for this long, s")
     heading_monitor_lag_s: float = Field(
         2.5, ge=0, le=30, description="lag difference allowed between the two compasses: in a turn at r the limit grows by |r| × this, s")
+    heading_monitor_filter_s: float = Field(
+        2.0, ge=0, le=30, description="the two sources' difference is low-passed over this before the comparison "
+        "(a magnetic card's damping makes it differ from a gyrocompass by the wave yaw's fast part), s; 0: off")
     steering_response_time_s: float = Field(5.0, gt=0, le=60, description="the rudder must follow an order within, s")
     rudder_limit_margin_deg: float = Field(1.0, ge=0, le=10, description="rudder within this of its limit, deg")
     rudder_limit_delay_s: float = Field(5.0, ge=0, le=600, description="... for this long, s")

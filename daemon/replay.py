@@ -84,6 +84,7 @@ LATER_KEYS: dict[tuple[str, str], Any] = {
     ("control", "rate_filter_fade_in_s"): 0.0,   # the rate filter was in from the first tick
     ("control", "sea_state_schedule"): False,    # the designed gains flew in every sea
     ("control", "sea_state_calm_factor"): 1.0,   # no calm-water level: the design flew in calm water
+    ("alarms", "heading_monitor_filter_s"): 0.0,  # the heading monitor compared the raw difference
 }
 
 

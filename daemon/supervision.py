@@ -66,6 +66,7 @@ def alarm_limits(config: Config) -> AlarmLimits:
         heading_monitor_limit=math.radians(a.heading_monitor_limit_deg),
         heading_monitor_delay=a.heading_monitor_delay_s,
         heading_monitor_lag=a.heading_monitor_lag_s,
+        heading_monitor_filter=a.heading_monitor_filter_s,
         steering_response_time=a.steering_response_time_s,
         rudder_limit_margin=math.radians(a.rudder_limit_margin_deg),
         rudder_limit_delay=a.rudder_limit_delay_s,

@@ -174,7 +174,8 @@ START, END = 60.0, 120.0
 
 @pytest.mark.parametrize("fault, alarm, source, delay, clears_within", [
     ("off_heading", AlarmId.OFF_HEADING, None, 10.0, 3.0),
-    ("magnetic_offset", AlarmId.HEADING_MONITOR, None, 10.0, 5.0),
+    # 10 s delay + the 2 s difference filter's 2.2 s to carry a 1° → 7° step past the 5° limit.
+    ("magnetic_offset", AlarmId.HEADING_MONITOR, None, 12.2, 5.0),
     ("gyro_silent", AlarmId.HEADING_SOURCE_FAILURE, "gyrocompass", 2.0, 8.0),
     ("gyro_invalid", AlarmId.HEADING_SOURCE_FAILURE, "gyrocompass", 1.0, 8.0),
     ("rate_silent", AlarmId.RATE_GYRO_FAILURE, "rate_gyro", 2.0, 8.0),
@@ -202,7 +203,7 @@ def test_off_heading_reason_and_suppressed_while_turning():
 
 
 def test_heading_monitor_across_north():
-    limits = AlarmLimits(heading_monitor_delay=0.0, clear_delay=0.0)
+    limits = AlarmLimits(heading_monitor_delay=0.0, clear_delay=0.0, heading_monitor_filter=0.0)
     monitor = AlarmMonitor(limits)
     statuses = {"gyrocompass": SourceStatus(True), "magnetic": SourceStatus(True)}
     close = AlarmInputs(headings={"gyrocompass": math.radians(359.0), "magnetic": math.radians(1.0)},
