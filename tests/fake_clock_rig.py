@@ -93,3 +93,18 @@ class Rig:
 
     def status(self, source: str):
         return self.daemon.supervisor.statuses[source]
+
+
+TWO_COMPASSES = '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]\n'
+
+
+def engaged_fast_boat(directory: Path, sea_state: int, extra: str = "") -> Rig:
+    """The 12 m boat with a gyrocompass and a magnetic compass, engaged (AUTO) 20 s in, 60 s on.
+    The rig's wave frequency is the Mariner's; the boat gets the profile's default instead."""
+    path = write_config(directory, vessel="fast_boat", sea_state=sea_state, extra=TWO_COMPASSES + extra)
+    path.write_text(path.read_text().replace("wave_frequency_rad_s = 0.95\n", ""), encoding="utf-8")
+    rig = Rig(path)
+    rig.step(20.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    rig.step(40.0)
+    return rig

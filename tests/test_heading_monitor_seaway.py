@@ -13,19 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from fake_clock_rig import Rig, write_config
-
-TWO_COMPASSES = '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]\n'
-
-
-def _engaged(tmp_path: Path, sea_state: int, alarms: str = "") -> Rig:
-    path = write_config(tmp_path, vessel="fast_boat", sea_state=sea_state, extra=TWO_COMPASSES + alarms)
-    path.write_text(path.read_text().replace("wave_frequency_rad_s = 0.95\n", ""), encoding="utf-8")
-    rig = Rig(path)
-    rig.step(20.0)
-    assert rig.command(command="engage")["mode"] == "auto"
-    rig.step(40.0)
-    return rig
+from fake_clock_rig import Rig, engaged_fast_boat
 
 
 def _heading_monitor_raised(rig: Rig, since: int) -> list[float]:
@@ -35,7 +23,7 @@ def _heading_monitor_raised(rig: Rig, since: int) -> list[float]:
 @pytest.mark.parametrize(("filter_s", "raised"), [(None, True), (0.0, False)])
 def test_a_10_degree_offset_is_alarmed_in_a_seaway(tmp_path: Path, filter_s: float | None, raised: bool) -> None:
     alarms = "" if filter_s is None else f"[alarms]\nheading_monitor_filter_s = {filter_s}\n"
-    rig = _engaged(tmp_path, 4, alarms)
+    rig = engaged_fast_boat(tmp_path, 4, alarms)
     since = len(rig.daemon.supervisor.events)
     rig.filters.append(lambda source, value: (value + math.radians(10.0)) % (2 * math.pi)
                        if source == "gyrocompass" else value)
@@ -49,7 +37,7 @@ def test_a_10_degree_offset_is_alarmed_in_a_seaway(tmp_path: Path, filter_s: flo
 
 @pytest.mark.parametrize("sea_state", [4, 6])
 def test_no_false_heading_monitor_alarm_in_a_seaway(tmp_path: Path, sea_state: int) -> None:
-    rig = _engaged(tmp_path, sea_state)
+    rig = engaged_fast_boat(tmp_path, sea_state)
     since = len(rig.daemon.supervisor.events)
     rig.step(120.0)
     assert _heading_monitor_raised(rig, since) == []

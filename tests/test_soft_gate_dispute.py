@@ -10,24 +10,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from fake_clock_rig import Rig, write_config
-
-TWO_COMPASSES = '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]\n'
-
-
-def _fast_boat_in_sea_state_4(tmp_path: Path) -> Rig:
-    path = write_config(tmp_path, vessel="fast_boat", sea_state=4, extra=TWO_COMPASSES)
-    # The rig's wave frequency is the Mariner's; the boat's own comes from the profile's default.
-    path.write_text(path.read_text().replace("wave_frequency_rad_s = 0.95\n", ""), encoding="utf-8")
-    rig = Rig(path)
-    rig.step(20.0)
-    assert rig.command(command="engage")["mode"] == "auto"
-    rig.step(40.0)
-    return rig
+from fake_clock_rig import engaged_fast_boat
 
 
 def test_a_jump_inside_the_hard_gate_is_disputed_and_failed_over(tmp_path: Path) -> None:
-    rig = _fast_boat_in_sea_state_4(tmp_path)
+    rig = engaged_fast_boat(tmp_path, sea_state=4)
     supervisor, estimator = rig.daemon.supervisor, rig.daemon.assembly.loop.estimator
     set_heading = math.degrees(rig.daemon.assembly.loop.set_heading_value)
     rejected_before = estimator.rejected.get("gyrocompass", 0)
