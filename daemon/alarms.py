@@ -67,7 +67,8 @@ class AlarmLimits:
     # card's damping makes it differ from a gyrocompass by the wave yaw's fast part (on a 12 m boat
     # in SS4–6 ±3.5–5° at 1.7 rad/s, 24–44 % of the time past 5° with nothing wrong), which hid a
     # 10° offset (the difference kept dipping under the limit) and, joined up, would be a false
-    # alarm. 2 s passes a real offset ~1.4–2.2 s later and leaves a fifth of that wave part.
+    # alarm. 2 s (a first-order time constant) passes a real offset ~1.4–2.2 s later and leaves 0.28
+    # of that wave part at 1.7 rad/s.
     heading_monitor_filter: float = 2.0
     heading_source_delay: float = 1.0      # the source health has its own timeouts
     rate_gyro_delay: float = 1.0
@@ -233,6 +234,31 @@ class _SteeringCheck:
         return _Check(False, f"rudder moved {_deg(along)} on {ordered_text}")
 
 
+class _LowPass:
+    """First-order low-pass on an irregular time grid (exact for a held input); `circular` for an
+    angle difference in (−π, π]. τ = 0 passes the input through; a repeated time holds the value."""
+
+    __slots__ = ("circular", "value", "time")
+
+    def __init__(self, circular: bool = False) -> None:
+        self.circular = circular
+        self.value: float | None = None
+        self.time: float | None = None
+
+    def step(self, time: float, value: float, tau: float) -> float:
+        if self.value is None or self.time is None or tau <= 0.0:
+            self.value = value
+        elif time > self.time:
+            weight = 1.0 - math.exp(-(time - self.time) / tau)
+            change = wrap_pi(value - self.value) if self.circular else value - self.value
+            self.value = self.value + weight * change
+            if self.circular:
+                self.value = wrap_pi(self.value)
+        if self.time is None or time > self.time:
+            self.time = time
+        return self.value
+
+
 class AlarmMonitor:
     """Evaluates every alarm each tick. `priorities`: the heading monitor's source order (else
     the order of `AlarmInputs.headings`)."""
@@ -246,7 +272,10 @@ class AlarmMonitor:
         self._last_overrun_tick: float | None = None
         self._start: float | None = None
         self._reported: dict[tuple[AlarmId, str | None], _Check] = {}
-        # The heading monitor's low-passed difference: (pair compared, difference rad, time).
+        # The heading monitor: a low-pass per pair of sources compared and one for |r̂|, and the
+        # latest comparison (pair, |low-passed difference| rad, time).
+        self._pair_filters: dict[tuple[str, str], _LowPass] = {}
+        self._turn_rate_filter = _LowPass()
         self._monitored: tuple[tuple[str, str], float, float] | None = None
 
     @property
@@ -282,6 +311,14 @@ class AlarmMonitor:
     @property
     def active_events(self) -> dict[tuple[AlarmId, str | None], AlarmEvent]:
         return {key: latch.event for key, latch in self._latches.items() if latch.event is not None}
+
+    def monitored_difference(self, name: str) -> float | None:
+        """|difference| (rad, low-passed over heading_monitor_filter) of the pair the heading monitor
+        compares, if `name` is one of them; None otherwise or before the first comparison."""
+        monitored = self._monitored
+        if monitored is None or name not in monitored[0]:
+            return None
+        return monitored[1]
 
     def evaluate(self, time: float, inputs: AlarmInputs) -> list[AlarmEvent]:
         lim = self.limits
@@ -373,24 +410,21 @@ class AlarmMonitor:
         if len(usable) < 2:
             self._monitored = None
             return _UNKNOWN
-        first, second = usable[:2]
-        raw = wrap_pi(inp.headings[first] - inp.headings[second])
-        filtered = raw
-        previous = self._monitored
-        tau = self.limits.heading_monitor_filter
-        if previous is not None and previous[0] == (first, second) and tau > 0.0 and time > previous[2]:
-            weight = 1.0 - math.exp(-(time - previous[2]) / tau)
-            filtered = wrap_pi(previous[1] + weight * wrap_pi(raw - previous[1]))
-        elif previous is not None and previous[0] == (first, second) and tau > 0.0:
-            filtered = previous[1]   # the same time again (an extra evaluate): no new step
-        self._monitored = ((first, second), filtered, time)
-        difference = abs(filtered)
+        pair = (usable[0], usable[1])
+        first, second = pair
+        # Each pair keeps its own filter, so a moment's flap of the second source does not restart it.
+        difference_filter = self._pair_filters.setdefault(pair, _LowPass(circular=True))
+        difference = abs(difference_filter.step(time, wrap_pi(inp.headings[first] - inp.headings[second]),
+                                                self.limits.heading_monitor_filter))
+        self._monitored = (pair, difference, time)
         limit = self.limits.heading_monitor_limit
         text = f"{first} and {second} differ by {_deg(difference)}"
         if inp.turn_rate is not None and math.isfinite(inp.turn_rate):
-            allowance = abs(inp.turn_rate) * self.limits.heading_monitor_lag
+            # |r̂| through the same filter: the allowance is for a turn, not for one wave's yaw rate.
+            turn_rate = self._turn_rate_filter.step(time, abs(inp.turn_rate), self.limits.heading_monitor_filter)
+            allowance = turn_rate * self.limits.heading_monitor_lag
             if difference > limit and difference <= limit + allowance:
-                return _Check(False, f"{text}, within the lag allowance of a {_deg(abs(inp.turn_rate))}/s turn")
+                return _Check(False, f"{text}, within the lag allowance of a {_deg(turn_rate)}/s turn")
         return _Check(difference > limit, text, f"limit {_lim(limit)}")
 
     def _rudder_limit(self, inp: AlarmInputs) -> _Check:

@@ -539,9 +539,15 @@ class Daemon:
         supervisor = self.supervisor
         rate_valid = supervisor.rate_valid()
         disputed = supervisor.disputed(selected)
-        # While disputed, the steering compass's doubtful readings are rejected, not down-weighted:
-        # they must not drag the estimate towards the jump before the others have their say.
-        loop.estimator.strict_sources = frozenset((selected,)) if disputed and selected is not None else frozenset()
+        healthy = [name for name in supervisor.priorities
+                   if name in supervisor.statuses and supervisor.statuses[name].healthy]
+        # With two compasses that could refute each other, a compass's doubtful readings that are
+        # also more than half the monitor's limit off are rejected, not down-weighted (as before the
+        # soft gate): a jump of the steering one must not drag the estimate before the other has its
+        # say, nor a faulty witness drag it while heard. A lone compass keeps its soft gate: nobody
+        # could refute it.
+        strict = 0.5 * supervisor.alarms.limits.heading_monitor_limit
+        loop.estimator.strict_sources = {name: strict for name in supervisor.priorities} if len(healthy) >= 2 else {}
         readings = [r for r in readings
                     if (r.measures is not Measures.HEADING or r.source == selected
                         or (disputed and r.source in supervisor.priorities and supervisor.statuses[r.source].healthy))

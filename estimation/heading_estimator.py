@@ -16,8 +16,9 @@ with the retrodicted state, H·F(age)⁻¹, up to `max_reading_age`. Heading inn
 into (−π, π]. NIS = y²/S above `gate` is rejected and counted in `rejected[source]`; above
 `soft_gate` (and up to `gate`) the reading is used with its variance raised so that its NIS is
 `soft_gate` — its pull on the state is bounded — and counted in `downweighted[source]`; for a
-source in `strict_sources` (the daemon's steering compass while it disputes a jump with the
-others) the soft gate is the gate: such a reading is rejected, and the witnesses have the say. After
+source in `strict_sources` (the daemon's compasses while there are two that could refute each other)
+such a reading is rejected instead when its innovation is also beyond the source's limit there,
+so a jump cannot drag the estimate before the other compass has its say. After
 `reacquire_after` consecutive rejects from one source, if no other source of the same quantity
 was accepted meanwhile, the covariance of what it observes (ψ_lf and the wave states for a
 compass, b for a rate gyro) is reset to its initial value and that reading is taken ungated
@@ -75,9 +76,9 @@ class HeadingEstimator(KalmanKernel):
         self._rudder_var = self.settings.rudder_std**2
         self.rejected: dict[str, int] = {}
         self.downweighted: dict[str, int] = {}
-        # Sources whose readings past the soft gate are rejected rather than down-weighted (set by
-        # the daemon while it disputes that source's jump; see the module docstring).
-        self.strict_sources: frozenset[str] = frozenset()
+        # Source → |innovation| (rad or rad/s) beyond which its readings past the soft gate are
+        # rejected rather than down-weighted (set by the daemon; see the module docstring).
+        self.strict_sources: dict[str, float] = {}
         self.reacquired: dict[str, int] = {}
         self._reject_run: dict[str, tuple[int, float]] = {}  # source → (consecutive rejects, since)
         self._last_accepted: dict[Measures, dict[str, float]] = {Measures.HEADING: {}, Measures.RATE: {}}
@@ -163,7 +164,8 @@ class HeadingEstimator(KalmanKernel):
         if noise is not None:
             noise.observe(y, s - var, nominal, s)
         nis = y * y / s
-        if nis > (self.settings.soft_gate if source in self.strict_sources else self.settings.gate):
+        strict = self.strict_sources.get(source)
+        if nis > self.settings.gate or (strict is not None and nis > self.settings.soft_gate and abs(y) > strict):
             self.rejected[source] = self.rejected.get(source, 0) + 1
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
             logger.debug("%s: %s rejected, innovation %.4g, NIS %.3g", source, measures.value, y, nis)

@@ -102,7 +102,6 @@ class SourceHealth:
         self._evidence_since: float | None = None  # since when the expected change has said "should move", this run
         self._rejects = 0
         self._last_innovation: float | None = None  # of the latest compared reading
-        self._past_soft_gate = False  # the latest compared reading was rejected or down-weighted
         self._gated_since: float | None = None     # when the reject run reached the limit
         self._last_bad: float | None = None        # latest evidence of a fault (or of not yet proven)
         self._bad_reason = TIMEOUT
@@ -154,7 +153,6 @@ class SourceHealth:
         """Feed the estimator's verdict; a reading that was not compared (innovation None) says nothing."""
         if result.innovation is not None:
             self._last_innovation = result.innovation
-            self._past_soft_gate = not result.accepted or result.downweighted
         if result.accepted:
             self.accepted(time)
         elif result.innovation is not None:
@@ -171,11 +169,6 @@ class SourceHealth:
     def rejecting(self) -> bool:
         """The estimator rejected this source's latest compared reading."""
         return self._rejects > 0
-
-    @property
-    def doubted(self) -> bool:
-        """The estimator rejected or only down-weighted this source's latest compared reading."""
-        return self._past_soft_gate or self._rejects > 0
 
     @property
     def last_innovation(self) -> float | None:

@@ -98,11 +98,12 @@ class Rig:
 TWO_COMPASSES = '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]\n'
 
 
-def engaged_fast_boat(directory: Path, sea_state: int, extra: str = "") -> Rig:
+def engaged_fast_boat(directory: Path, sea_state: int, extra: str = "", seed: int = 1) -> Rig:
     """The 12 m boat with a gyrocompass and a magnetic compass, engaged (AUTO) 20 s in, 60 s on.
     The rig's wave frequency is the Mariner's; the boat gets the profile's default instead."""
     path = write_config(directory, vessel="fast_boat", sea_state=sea_state, extra=TWO_COMPASSES + extra)
-    path.write_text(path.read_text().replace("wave_frequency_rad_s = 0.95\n", ""), encoding="utf-8")
+    text = path.read_text().replace("wave_frequency_rad_s = 0.95\n", "").replace("seed = 1\n", f"seed = {seed}\n")
+    path.write_text(text, encoding="utf-8")
     rig = Rig(path)
     rig.step(20.0)
     assert rig.command(command="engage")["mode"] == "auto"
