@@ -272,11 +272,9 @@ class AlarmMonitor:
         self._last_overrun_tick: float | None = None
         self._start: float | None = None
         self._reported: dict[tuple[AlarmId, str | None], _Check] = {}
-        # The heading monitor: a low-pass per pair of sources compared and one for |r̂|, and the
-        # latest comparison (pair, |low-passed difference| rad, time).
+        # The heading monitor: a low-pass per pair of sources compared and one for |r̂|.
         self._pair_filters: dict[tuple[str, str], _LowPass] = {}
         self._turn_rate_filter = _LowPass()
-        self._monitored: tuple[tuple[str, str], float, float] | None = None
 
     @property
     def limits(self) -> AlarmLimits:
@@ -311,14 +309,6 @@ class AlarmMonitor:
     @property
     def active_events(self) -> dict[tuple[AlarmId, str | None], AlarmEvent]:
         return {key: latch.event for key, latch in self._latches.items() if latch.event is not None}
-
-    def monitored_difference(self, name: str) -> float | None:
-        """|difference| (rad, low-passed over heading_monitor_filter) of the pair the heading monitor
-        compares, if `name` is one of them; None otherwise or before the first comparison."""
-        monitored = self._monitored
-        if monitored is None or name not in monitored[0]:
-            return None
-        return monitored[1]
 
     def evaluate(self, time: float, inputs: AlarmInputs) -> list[AlarmEvent]:
         lim = self.limits
@@ -402,13 +392,11 @@ class AlarmMonitor:
 
     def _heading_monitor(self, time: float, inp: AlarmInputs) -> _Check:
         if not inp.headings:
-            self._monitored = None
             return _UNKNOWN
         statuses = inp.heading_statuses or {}
         order = self.priorities if self.priorities is not None else list(inp.headings)
         usable = [n for n in order if n in inp.headings and (n not in statuses or statuses[n].healthy)]
         if len(usable) < 2:
-            self._monitored = None
             return _UNKNOWN
         pair = (usable[0], usable[1])
         first, second = pair
@@ -416,7 +404,6 @@ class AlarmMonitor:
         difference_filter = self._pair_filters.setdefault(pair, _LowPass(circular=True))
         difference = abs(difference_filter.step(time, wrap_pi(inp.headings[first] - inp.headings[second]),
                                                 self.limits.heading_monitor_filter))
-        self._monitored = (pair, difference, time)
         limit = self.limits.heading_monitor_limit
         text = f"{first} and {second} differ by {_deg(difference)}"
         if inp.turn_rate is not None and math.isfinite(inp.turn_rate):

@@ -195,7 +195,8 @@ class EstimatorSection(_Strict):
     soft_gate_chi2: float = Field(
         10.83, gt=1, le=1000, description="above this (up to gate_chi2) a reading's variance is raised so that its "
         "y²/S is this: a bounded update (1 dof χ²; 10.83 is p = 0.001). A seaway's large wave groups pass it; "
-        "equal to gate_chi2 rejects them instead, as before. With gate_chi2 set and this not, it equals gate_chi2"
+        "equal to gate_chi2 rejects them instead, as before. With gate_chi2 set and this not, it equals gate_chi2. "
+        "The daemon uses the soft zone only while fewer than two listed compasses are healthy"
     )
     heading_noise_deg: float = Field(0.2, gt=0, le=20, description="heading measurement noise, deg")
     rate_noise_deg_s: float = Field(0.05, gt=0, le=10, description="rate gyro noise, deg/s")

@@ -541,13 +541,13 @@ class Daemon:
         disputed = supervisor.disputed(selected)
         healthy = [name for name in supervisor.priorities
                    if name in supervisor.statuses and supervisor.statuses[name].healthy]
-        # With two compasses that could refute each other, a compass's doubtful readings that are
-        # also more than half the monitor's limit off are rejected, not down-weighted (as before the
-        # soft gate): a jump of the steering one must not drag the estimate before the other has its
-        # say, nor a faulty witness drag it while heard. A lone compass keeps its soft gate: nobody
-        # could refute it.
-        strict = 0.5 * supervisor.alarms.limits.heading_monitor_limit
-        loop.estimator.strict_sources = {name: strict for name in supervisor.priorities} if len(healthy) >= 2 else {}
+        # With two compasses that could refute each other the estimator keeps one gate, the soft one
+        # (every reading past it rejected, as before the soft zone): the dispute and fail-over below
+        # were built on that, and three reviews of softer rules each found a case where a jump or a
+        # faulty witness took the helm, or a healthy compass was failed over in a heavy sea — also
+        # with the soft zone left to the rate gyro alone (docs/steering-benchmark.md, seventh
+        # session). A lone compass gets the soft zone: nobody could refute it.
+        loop.estimator.one_gate = len(healthy) >= 2
         readings = [r for r in readings
                     if (r.measures is not Measures.HEADING or r.source == selected
                         or (disputed and r.source in supervisor.priorities and supervisor.statuses[r.source].healthy))

@@ -108,8 +108,6 @@ class Supervisor:
         self._configured_resolution = {name: health.resolution for name, health in self.health.items()}
         self._steps: dict[str, float] = {}
         self._last_values: dict[str, float] = {}
-        # Per heading source, the estimator's verdict on its latest compared reading: (accepted, innovation).
-        self._verdicts: dict[str, tuple[bool, float]] = {}
 
     def observe(self, raw: RawReading, reading: Reading | None) -> None:
         health = self.health.get(raw.source)
@@ -194,32 +192,24 @@ class Supervisor:
     def disputed(self, name: str | None) -> bool:
         """The estimator is rejecting the source's readings by more than half the heading monitor's
         limit: a jump, which the other compasses may confirm or refute. (A reject by less — noise,
-        or a compass coarser than its configured noise — is left to the estimator, as before.)
-        With another healthy compass listed the runtime keeps such readings of the steering compass
-        out of the soft gate (`HeadingEstimator.strict_sources`), so a jump inside the hard gate is
-        rejected, and disputed, too."""
-        verdict = None if name is None else self._verdicts.get(name)
-        return (verdict is not None and not verdict[0]
-                and abs(verdict[1]) > 0.5 * self.alarms.limits.heading_monitor_limit)
+        or a compass coarser than its configured noise — is left to the estimator, as before.)"""
+        if name is None or name not in self.health:
+            return False
+        health = self.health[name]
+        innovation = health.last_innovation
+        return (health.rejecting and innovation is not None
+                and abs(innovation) > 0.5 * self.alarms.limits.heading_monitor_limit)
 
     def _rejected_alike(self, reading: Reading, update: UpdateResult) -> bool:
-        """A compass rejected although it agrees with the other one (within half the heading
-        monitor's limit): the two disagree with the estimate alike, so it is the estimate that is
-        off, not this compass, and the reject is not held against it. For a witness heard while the
-        steering compass is disputed: a lagging card after a long turn. For the steering compass: a
-        low-frequency estimate error in a seaway (fast boat SS6: counted, the strict rejects of a
-        healthy gyrocompass reached 20 in a row and failed it over). For the steering compass the
-        agreement is the heading monitor's wave-filtered difference: the raw one swings by the wave
-        yaw a damped card misses (±5° there). A compass that disagrees is judged."""
+        """A compass heard only while the steering one is disputed, rejected although it agrees
+        with the steering compass (within half the heading monitor's limit): the two are rejected
+        alike, so it is the estimate that is off (a lagging card after a long turn), not this
+        witness, and the reject is not held against it. (A witness that disagrees is judged.)"""
         steering = self.selected
-        if update.accepted or reading.measures is not Measures.HEADING or steering is None:
+        if (update.accepted or reading.measures is not Measures.HEADING or steering is None
+                or reading.source == steering or steering not in self.headings):
             return False
         agree = 0.5 * self.alarms.limits.heading_monitor_limit
-        if reading.source == steering:
-            difference = self.alarms.monitored_difference(steering)
-            return difference is not None and difference < agree
-        if steering not in self.headings:
-            return False
         return abs(wrap_pi(reading.value - self.headings[steering])) < agree
 
     def _readmit_agreeing(self, now: float) -> None:
@@ -262,9 +252,6 @@ class Supervisor:
             health = self.health.get(reading.source)
             if health is not None and not self._rejected_alike(reading, update):
                 health.update_result(reading.time, update)
-            if reading.measures is Measures.HEADING and update.innovation is not None:
-                # Also when not held against it (rejected alike): the dispute is what settles it.
-                self._verdicts[reading.source] = (update.accepted, update.innovation)
         control = result.control_input
         order = result.order if orders_gear else None
         inputs = AlarmInputs(

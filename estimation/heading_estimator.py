@@ -15,10 +15,9 @@ valid): a reading older than the state (latency, or a fresher reading went first
 with the retrodicted state, H·F(age)⁻¹, up to `max_reading_age`. Heading innovations are wrapped
 into (−π, π]. NIS = y²/S above `gate` is rejected and counted in `rejected[source]`; above
 `soft_gate` (and up to `gate`) the reading is used with its variance raised so that its NIS is
-`soft_gate` — its pull on the state is bounded — and counted in `downweighted[source]`; for a
-source in `strict_sources` (the daemon's compasses while there are two that could refute each other)
-such a reading is rejected instead when its innovation is also beyond the source's limit there,
-so a jump cannot drag the estimate before the other compass has its say. After
+`soft_gate` — its pull on the state is bounded — and counted in `downweighted[source]`. With
+`one_gate` set (the daemon sets it while two compasses could refute each other) the soft gate is
+the gate for every source, as before the soft zone existed. After
 `reacquire_after` consecutive rejects from one source, if no other source of the same quantity
 was accepted meanwhile, the covariance of what it observes (ψ_lf and the wave states for a
 compass, b for a rate gyro) is reset to its initial value and that reading is taken ungated
@@ -76,9 +75,8 @@ class HeadingEstimator(KalmanKernel):
         self._rudder_var = self.settings.rudder_std**2
         self.rejected: dict[str, int] = {}
         self.downweighted: dict[str, int] = {}
-        # Source → |innovation| (rad or rad/s) beyond which its readings past the soft gate are
-        # rejected rather than down-weighted (set by the daemon; see the module docstring).
-        self.strict_sources: dict[str, float] = {}
+        # Every reading past the soft gate rejected (no soft zone); set by the daemon, see above.
+        self.one_gate = False
         self.reacquired: dict[str, int] = {}
         self._reject_run: dict[str, tuple[int, float]] = {}  # source → (consecutive rejects, since)
         self._last_accepted: dict[Measures, dict[str, float]] = {Measures.HEADING: {}, Measures.RATE: {}}
@@ -164,8 +162,7 @@ class HeadingEstimator(KalmanKernel):
         if noise is not None:
             noise.observe(y, s - var, nominal, s)
         nis = y * y / s
-        strict = self.strict_sources.get(source)
-        if nis > self.settings.gate or (strict is not None and nis > self.settings.soft_gate and abs(y) > strict):
+        if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
             self.rejected[source] = self.rejected.get(source, 0) + 1
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
             logger.debug("%s: %s rejected, innovation %.4g, NIS %.3g", source, measures.value, y, nis)

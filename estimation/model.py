@@ -60,7 +60,8 @@ class EstimatorSettings:
     # few per cent of the innovations past p = 0.001 (the narrow wave model against a broad sea);
     # rejecting them let the state coast through every large wave group (fast boat SS4 J 1.27 →
     # 0.36 deg², docs/steering-benchmark.md). A run of rejects that goes on past the soft gate still
-    # counts towards `reacquire_after`.
+    # counts towards `reacquire_after`. The daemon flies one gate (HeadingEstimator.one_gate) while
+    # two compasses could refute each other: its dispute and fail-over rest on it.
     gate: float = 100.0
     soft_gate: float = 10.83
     # After this many consecutive rejects from one source, and no other source of the same
