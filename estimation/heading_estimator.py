@@ -185,7 +185,7 @@ class HeadingEstimator(KalmanKernel):
             # gate: a sensor's jump whose R the noise adaptation has since raised is still a jump, and
             # is re-acquired as before. A seaway's runs begin inside the gate, so they start none.
             self._reject_run[source] = (run[0] + 1, run[1])
-        return UpdateResult(accepted=True, innovation=y, nis=nis, downweighted=downweighted)
+        return UpdateResult(accepted=True, innovation=y, nis=nis)
 
     @property
     def noise_scales(self) -> dict[str, float]:

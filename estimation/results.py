@@ -14,7 +14,6 @@ class UpdateResult:
     innovation: float | None  # z − H·x̂ (rad or rad/s; heading wrapped into (−π, π])
     nis: float | None         # y²/S, chi-square with 1 dof when the filter is consistent
     reacquired: bool = False  # taken ungated after reacquire_after consecutive rejects
-    downweighted: bool = False  # used with a bounded pull: its NIS lay between the soft gate and the gate
 
 
 @dataclass(frozen=True, slots=True)
