@@ -24,7 +24,7 @@ from minorsky.daemon.gains import (
     second_class_gains,
 )
 from minorsky.daemon.sources import CompassCorrection, ReadingMapper
-from minorsky.daemon.lqr import design_for
+from minorsky.daemon.lqr import ERROR_FILTER_GAIN_FACTORS, design_for, error_filters_for
 from minorsky.daemon.noise_model import calm_water_cost
 from minorsky.daemon.sea_state import CALM_HYSTERESIS, SeaStateSchedule
 from minorsky.daemon.stability import Lags, UnstableGainsError, check_gains_or_raise, nomoto_to_minorsky
@@ -118,9 +118,60 @@ def lqr_design(config: Config, profile: VesselProfile, horizon_factor: float = 1
         horizon_factor=horizon_factor)
     A, B = minorsky_form(profile)
     gains = design.minorsky_gains
-    margins = check_gains_or_raise(A, B, gains, None, "second", rate_filter=filter_s)
+    filters = designed_error_filters(config, design.bandwidth) if filter_s == 0.0 else (0.0, 0.0)
+    if filters != (0.0, 0.0):
+        km, kn, kp = ERROR_FILTER_GAIN_FACTORS   # re-balanced for the filters' lag (lqr.error_filters_for)
+        gains = Gains(gains.m * km, gains.n * kn, gains.p * kp)
+    margins = check_gains_or_raise(A, B, gains, None, "second", rate_filter=filter_s, error_filters=filters)
     return GainDesign(gains, "second", design.bandwidth, math.nan, math.nan, A, B, "lqr",
-                      tuple(complex(p) for p in design.poles), margins, filter_s)
+                      tuple(complex(p) for p in design.poles), margins, filter_s, filters)
+
+
+def designed_error_filters(config: Config, loop_bandwidth: float) -> tuple[float, float]:
+    """The 'lqr' design's low-passes on α and α' (lqr.error_filters_for): none when the estimator
+    has no wave filter, or when the config turns them off (`control.error_filters = false`)."""
+    if not config.control.error_filters or not config.estimator.wave_filter:
+        return 0.0, 0.0
+    return error_filters_for(config.estimator.wave_frequency_rad_s, loop_bandwidth)
+
+
+ERROR_FILTER_SHORTENING = 0.1   # the share the error filters are shortened by, step by step, for transmission lags
+
+
+def error_filters_within_lags(config: Config, profile: VesselProfile, gains: Gains) -> tuple[float, float]:
+    """The designed error filters, shortened (in steps of a tenth) until the loop with the configured
+    transmission lags and these gains passes the stability check at every share of them; none if
+    no share does. The filters add lag to the heading path, and with T1 on it the fast boat's loop
+    fails the check past half of them (T1 = 1 s, T2 = 0.5 s); the design without lags cannot know that."""
+    filters = error_filters(config, profile)
+    if filters == (0.0, 0.0):
+        return filters
+    A, B = minorsky_form(profile)
+    configured = lags(config)
+    steps = round(1.0 / ERROR_FILTER_SHORTENING)
+    for k in range(steps, 0, -1):
+        share = k / steps
+        trial = (filters[0] * share, filters[1] * share)
+        try:
+            check_gains_or_raise(A, B, gains, configured, "second", error_filters=trial)
+        except UnstableGainsError:
+            continue
+        if k < steps:
+            log.warning("error filters shortened to %.0f%% (α %.3g s, α' %.3g s) for the configured transmission lags",
+                        100 * share, *trial)
+        return trial
+    log.warning("no error filters: with the configured transmission lags the loop fails the stability check "
+                "with any share of them")
+    return 0.0, 0.0
+
+
+def error_filters(config: Config, profile: VesselProfile) -> tuple[float, float]:
+    """The second class's low-passes on α and α' (s): the 'lqr' design's (explicit gains and the
+    pole placement have none)."""
+    if config.control.gains is not None or config.control.design != "lqr":
+        return 0.0, 0.0
+    with _designing(config, profile):
+        return lqr_design(config, profile).error_filters
 
 
 def _designing(config: Config, profile: VesselProfile) -> AbstractContextManager[None]:
@@ -278,7 +329,9 @@ def controller(config: Config, profile: VesselProfile, law: str) -> SecondClassC
         filter_s = rate_filter(config, profile)
         return SecondClassController(designed, **limits, rate_filter=filter_s,
                                      rate_filter_fade_in=config.control.rate_filter_fade_in_s,
-                                     schedule=sea_state_schedule(config, profile, designed, filter_s))
+                                     schedule=sea_state_schedule(config, profile, designed, filter_s),
+                                     error_filters=error_filters_within_lags(config, profile, designed),
+                                     error_filter_full_sea=rad(config.control.error_filters_full_sea_deg))
 
 
 def course_reference(config: Config, profile: VesselProfile) -> CourseReference:

@@ -160,6 +160,13 @@ def cmd_check(args: argparse.Namespace) -> int:
             if fade > 0.0:  # both ends of the fade-in hold, so every τ between does (stability.check_gains_or_raise)
                 title += f" (fading in over {fade:g} s after an engage, from the loop above)"
             tables.append((title, second_class_margins(A, B, gains, lags, tau)))
+        filters = assemble.error_filters(config, profile)
+        if filters != (0.0, 0.0):  # low-passes on α and α' (a quick hull): the loop the daemon flies is the quintic
+            fade = config.control.rate_filter_fade_in_s
+            title = f"Second class, lags as above, error filters τ_α = {filters[0]:.4g} s, τ_r = {filters[1]:.4g} s"
+            if fade > 0.0:  # checked along the fade-in too (stability.check_gains_or_raise)
+                title += f" (fading in over {fade:g} s after an engage)"
+            tables.append((title, second_class_margins(A, B, gains, lags, 0.0, filters)))
     failed = False
     for title, margins in tables:
         console.print(_margins_table(title, margins))
@@ -233,7 +240,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
         gains = assemble.controller(config, profile, spec.law).gains
         check_gains_or_raise(A, B, gains, assemble.lags(config), spec.law,
                              rate_filter=assemble.rate_filter(config, profile) if spec.law == "second" else 0.0,
-                             fade_in=spec.law == "second" and config.control.rate_filter_fade_in_s > 0.0)
+                             fade_in=spec.law == "second" and config.control.rate_filter_fade_in_s > 0.0,
+                             error_filters=assemble.error_filters(config, profile) if spec.law == "second" else (0.0, 0.0))
     except UnstableGainsError as err:
         print(f"minorsky sim: refusing to engage: {err}", file=sys.stderr)
         return EXIT_FAILED

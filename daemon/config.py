@@ -109,6 +109,16 @@ class ControlSection(_Strict):
         None, ge=0, le=60, description="time constant of the low-pass on the second-class rate order, s "
         "(None: the 'lqr' design's, else 0 = off)"
     )
+    error_filters: bool = Field(
+        True, description="'lqr' design on a quick hull (waves less than 5× faster than the loop, so no rate filter): "
+        "low-pass the heading error and its rate in front of the law (time constants from the loop's bandwidth, "
+        "fading in with rate_filter_fade_in_s) and re-balance the gains for their lag, for a quieter rudder"
+    )
+    error_filters_full_sea_deg: float = Field(
+        4.0, ge=0, le=30, description="with error_filters: the wave model's σ_w (wave_yaw_margin × the RMS wave yaw it "
+        "learns) at and above which the filters are whole; in a calmer sea their time constants scale with σ_w, deg "
+        "(0: always whole)"
+    )
     rate_filter_fade_in_s: float = Field(
         60.0, ge=0, le=600, description="after AUTO is engaged (and after a reload while engaged) the rate "
         "filter's time constant grows from 0 "

@@ -10,7 +10,9 @@ Both laws oppose α: a head to starboard gets port rudder.
   travel; the feedforward is not filtered (a turn stays on the model). After an engage the
   filter fades in (`rate_filter_fade_in`, s: its time constant grows from 0): the engage
   transient (stopping the swing the ship had when AUTO took over) is signal, not noise, and the
-  filter's lag there costs more than it saves. With a sea-state schedule (daemon/sea_state.py)
+  filter's lag there costs more than it saves. Where the waves are too close to the loop for that
+  filter (a quick hull), α and α' may each pass their own first-order low-pass instead
+  (`error_filters`, s; daemon/lqr.error_filters_for), fading in alike. With a sea-state schedule (daemon/sea_state.py)
   the gains follow the wave model's σ_w in the input, between gain sets checked at assembly.
 - First class: rudder angle order δ = −(m·α + n·α' + p·α'') + feedforward_angle.
   Gains: m dimensionless, n s, p s². Leaves α₁ = D/m under a steady disturbance D.
@@ -92,6 +94,11 @@ def _check_limits(max_angle: float, max_rate: float, tracking_band: float | None
     return band
 
 
+def check_error_filters(error_filters: tuple[float, float]) -> None:
+    if len(error_filters) != 2 or not all(math.isfinite(t) and t >= 0.0 for t in error_filters):
+        raise ValueError(f"error_filters must be two finite time constants >= 0 s (α, α'), got {error_filters!r}")
+
+
 def _clamp(value: float, limit: float) -> float:
     return limit if value > limit else (-limit if value < -limit else value)
 
@@ -136,13 +143,23 @@ class SecondClassController(_RudderLaw):
     it, so a slow or stalled gear does not let the order drift away from the real rudder.
     """
 
-    __slots__ = ("rate_filter", "rate_filter_fade_in", "schedule", "sea_level", "_filtered", "_since_reset",
-                 "_scheduled_for")
+    __slots__ = ("rate_filter", "rate_filter_fade_in", "error_filters", "error_filter_full_sea", "schedule",
+                 "sea_level", "_filtered", "_since_reset", "_scheduled_for", "_filtered_error", "_sea_share")
 
     def __init__(self, gains: Gains, max_angle: float, max_rate: float,
                  tracking_band: float | None = None, rate_filter: float = 0.0,
-                 rate_filter_fade_in: float = 0.0, schedule: SeaStateSchedule | None = None) -> None:
+                 rate_filter_fade_in: float = 0.0, schedule: SeaStateSchedule | None = None,
+                 error_filters: tuple[float, float] = (0.0, 0.0), error_filter_full_sea: float = 0.0) -> None:
         super().__init__(gains, max_angle, max_rate, tracking_band)
+        check_error_filters(error_filters)
+        if not (error_filter_full_sea >= 0.0 and math.isfinite(error_filter_full_sea)):
+            raise ValueError(f"error_filter_full_sea must be a finite number >= 0 rad, got {error_filter_full_sea!r}")
+        self.error_filters = (float(error_filters[0]), float(error_filters[1]))  # s, on α and α' (0: none)
+        # σ_w (rad) at and above which the error filters are whole; below it they scale with σ_w
+        # (a calm sea leaks little wave yaw into α̂); 0: always whole.
+        self.error_filter_full_sea = error_filter_full_sea
+        self._sea_share = 1.0
+        self._filtered_error: tuple[float, float] | None = None
         if schedule is not None and schedule.gains[schedule.design_level] != gains:
             raise ValueError(f"a sea-state schedule starts from the controller's gains, got "
                              f"{schedule.gains[schedule.design_level]} and {gains}")
@@ -161,6 +178,7 @@ class SecondClassController(_RudderLaw):
     def reset(self, rudder_angle: float = 0.0) -> None:
         super().reset(rudder_angle)
         self._filtered = (0.0, 0.0, 0.0)  # the filtered order starts from rest, like the rudder
+        self._filtered_error = None        # the filtered α, α' start from the first estimate
         self._since_reset = 0.0
 
     @property
@@ -170,6 +188,33 @@ class SecondClassController(_RudderLaw):
         if fade_in > 0.0 and self._since_reset < fade_in:
             return self.rate_filter * self._since_reset / fade_in
         return self.rate_filter
+
+    @property
+    def error_filters_now(self) -> tuple[float, float]:
+        """The α and α' filters' time constants at this moment (s): less while they fade in, and
+        in a sea calmer than `error_filter_full_sea`."""
+        share = self._sea_share
+        return self._faded(self.error_filters[0] * share), self._faded(self.error_filters[1] * share)
+
+    def _faded(self, tau: float) -> float:
+        fade_in = self.rate_filter_fade_in
+        if fade_in > 0.0 and self._since_reset < fade_in:
+            return tau * self._since_reset / fade_in
+        return tau
+
+    def _filter_error(self, inp: ControlInput, dt: float) -> ControlInput:
+        """α and α' behind their low-passes (exact step of τ·ẏ = x − y with τ as at the tick's end)."""
+        alpha, rate = inp.heading_error, inp.heading_error_rate
+        previous = self._filtered_error
+        if previous is not None:
+            tau_alpha, tau_rate = self.error_filters_now
+            if tau_alpha > 0.0:
+                alpha = alpha + math.exp(-dt / tau_alpha) * (previous[0] - alpha)
+            if tau_rate > 0.0:
+                rate = rate + math.exp(-dt / tau_rate) * (previous[1] - rate)
+        self._filtered_error = (alpha, rate)
+        return ControlInput(alpha, rate, inp.heading_error_accel, inp.rudder_angle, inp.feedforward_rate,
+                            inp.feedforward_angle, inp.wave_yaw_std)
 
     @property
     def horizon_factor(self) -> float:
@@ -190,12 +235,19 @@ class SecondClassController(_RudderLaw):
         sigma = inp.wave_yaw_std
         if self.schedule is not None and sigma is not None and sigma != self._scheduled_for:
             self._follow_the_sea(sigma)
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0 s, got {dt!r}")
+        start = self._since_reset
+        self._since_reset = start + dt   # the fade-in's clock (error filters and rate filter alike)
+        if self.error_filters != (0.0, 0.0):
+            full = self.error_filter_full_sea
+            if full > 0.0 and sigma is not None:
+                self._sea_share = min(1.0, sigma / full)
+            inp = self._filter_error(inp, dt)
         m_term, n_term, p_term = self._terms(inp, dt)
         if self.rate_filter > 0.0:
             # Exact step of τ·ẏ = x − y per term, so the telemetry terms still sum to the order.
-            start = self._since_reset
             since = start + dt
-            self._since_reset = since
             fade_in, tau = self.rate_filter_fade_in, self.rate_filter
             if start < fade_in:
                 # τ = τ_f·t/T grows with the time t since the engage: x − y shrinks as t^(−T/τ_f),

@@ -59,13 +59,16 @@ class GainDesign:
     desired_poles: tuple[complex, ...]
     margins: HurwitzMargins
     rate_filter: float = 0.0            # s, low-pass on the second-class rate order (0: none)
+    error_filters: tuple[float, float] = (0.0, 0.0)   # s, low-passes on α and α' (a quick hull; 0: none)
 
     def describe(self) -> str:
         g = self.gains
         return (f"{self.control_class} class: m={g.m:.6g} n={g.n:.6g} p={g.p:.6g} "
                 f"(ω={self.omega:.4g} rad/s from {self.omega_source}, ζ={self.zeta:g}, "
                 f"a={self.pole_ratio:g}; A={self.A:.6g} s², B={self.B:.6g} s"
-                + (f"; rate filter {self.rate_filter:.3g} s)" if self.rate_filter > 0.0 else ")"))
+                + (f"; rate filter {self.rate_filter:.3g} s" if self.rate_filter > 0.0 else "")
+                + (f"; α, α' filters {self.error_filters[0]:.3g} s, {self.error_filters[1]:.3g} s"
+                   if self.error_filters != (0.0, 0.0) else "") + ")")
 
 
 def effective_time_constant(T1: float, T2: float, T3: float = 0.0) -> float:

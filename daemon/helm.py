@@ -143,7 +143,7 @@ def set_gains(daemon: Daemon, request: dict[str, Any]) -> dict[str, Any]:
         rate_filter = getattr(loop.controller, "rate_filter", 0.0)  # FirstClassController has none
         fade_in = getattr(loop.controller, "rate_filter_fade_in", 0.0) > 0.0
         check_gains_or_raise(A, B, gains, assemble.lags(daemon.assembly.config), daemon.assembly.config.control.law,
-                             rate_filter, fade_in=fade_in)
+                             rate_filter, fade_in=fade_in, error_filters=getattr(loop.controller, "error_filters", (0.0, 0.0)))
     except (ValueError, UnstableGainsError) as err:
         raise CommandError(f"gains refused: {err}") from None
     loop.controller.gains = gains
@@ -211,6 +211,8 @@ def status(daemon: Daemon) -> dict[str, Any]:
                   "n": loop.controller.gains.n, "p": loop.controller.gains.p,
                   "rate_filter_s": getattr(loop.controller, "rate_filter", 0.0),
                   "rate_filter_now_s": getattr(loop.controller, "rate_filter_now", 0.0),
+                  "error_filters_s": list(getattr(loop.controller, "error_filters", (0.0, 0.0))),
+                  "error_filters_now_s": list(getattr(loop.controller, "error_filters_now", (0.0, 0.0))),
                   "horizon_factor": getattr(loop.controller, "horizon_factor", 1.0),
                   "sea_state_schedule": getattr(loop.controller, "schedule", None) is not None},
     }

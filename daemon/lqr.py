@@ -47,8 +47,17 @@ HORIZON_SEPARATION = 15.0  # wave/loop separation at which a filtered design kee
 RATE_FILTER_HORIZON = 2.0
 MIN_WAVE_SEPARATION = 5.0   # ω_wave / loop bandwidth below which no filter is designed
 
+# A quick hull, whose waves stand less than MIN_WAVE_SEPARATION times faster than its loop, gets no
+# rate filter; its α and α' pass first-order low-passes instead (`error_filters_for`), with time
+# constants in units of 1/ω_loop (the plain design's bandwidth, which does not move with the sea), and
+# its gains are re-balanced for their lag (m, n, p ×). Why, and the bench fit they come from (the
+# 12 m boat, 3 seeds, SS4 and SS6): docs/steering-benchmark.md, "Eighth session".
+ERROR_FILTER_HORIZONS = (1.67, 0.55)
+ERROR_FILTER_GAIN_FACTORS = (1.17, 0.94, 1.03)
+
 __all__ = ["LqgDesign", "koyama_lqr", "design_model", "stationary_cost", "filtered_stationary_cost", "rate_horizon_for",
-           "rate_filter_for", "design_for", "RATE_FILTER_HORIZON"]
+           "rate_filter_for", "error_filters_for", "design_for", "RATE_FILTER_HORIZON", "ERROR_FILTER_HORIZONS",
+           "ERROR_FILTER_GAIN_FACTORS"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,6 +215,23 @@ def rate_filter_for(wave_frequency: float | None, loop_bandwidth: float,
     if wave_frequency / loop_bandwidth < MIN_WAVE_SEPARATION:
         return 0.0
     return horizon / wave_frequency
+
+
+def error_filters_for(wave_frequency: float | None, loop_bandwidth: float,
+                      horizons: tuple[float, float] = ERROR_FILTER_HORIZONS) -> tuple[float, float]:
+    """Time constants (s) of the low-passes on α and α' for a quick hull: `horizons`/ω_loop where the
+    waves stand less than MIN_WAVE_SEPARATION times faster than the loop (where `rate_filter_for`
+    designs none), else (0, 0).
+
+    Why: there the wave band overlaps the loop's, and the estimator's one-resonance wave model passes
+    a broad sea's upper band (3–6 rad/s on the 12 m boat) into ψ̂_lf; the m·α̂ term turns it into most
+    of the rudder's travel. A low-pass on the rate order would delay the whole law; these delay α
+    (most) and α' (less), and leave α'' (the model's acceleration, from the rudder) as it is."""
+    if wave_frequency is None or not wave_frequency > 0.0 or not loop_bandwidth > 0.0:
+        return 0.0, 0.0
+    if wave_frequency / loop_bandwidth >= MIN_WAVE_SEPARATION:
+        return 0.0, 0.0
+    return horizons[0] / loop_bandwidth, horizons[1] / loop_bandwidth
 
 
 def design_for(K: float, T: float, n1: float, *, max_angle: float, max_rate: float,

@@ -85,6 +85,7 @@ LATER_KEYS: dict[tuple[str, str], Any] = {
     ("control", "sea_state_schedule"): False,    # the designed gains flew in every sea
     ("control", "sea_state_calm_factor"): 1.0,   # no calm-water level: the design flew in calm water
     ("alarms", "heading_monitor_filter_s"): 0.0,  # the heading monitor compared the raw difference
+    ("control", "error_filters"): False,         # a quick hull's law took α and α' unfiltered
 }
 
 

@@ -90,10 +90,11 @@ def build(config_path: Path, learned: dict[str, float] | None = None, running: C
     A, B = assemble.minorsky_form(profile)
     controller = assemble.controller(config, profile, law)
     # Check what is flown: a designed second-class law carries the lag compensation (p += n·T2)
-    # and its rate filter; the first class has no filter.
+    # and its rate or error filters; the first class has none.
     rate_filter = getattr(controller, "rate_filter", 0.0) if law == "second" else 0.0
     fade_in = getattr(controller, "rate_filter_fade_in", 0.0) > 0.0
-    check_gains_or_raise(A, B, controller.gains, assemble.lags(config), law, rate_filter, fade_in=fade_in)
+    check_gains_or_raise(A, B, controller.gains, assemble.lags(config), law, rate_filter, fade_in=fade_in,
+                         error_filters=getattr(controller, "error_filters", (0.0, 0.0)))
     estimator = assemble.estimator(config, profile, initial_gyro_bias=(learned or {}).get("gyro_bias", 0.0))
     loop = ClosedLoop(
         estimator=estimator,

@@ -13,6 +13,11 @@ With the optional low-pass on the rate order, τ·u' + u = −(m·α + n·α' + 
 the loop is one order higher (docs/stability.md, "The rate-order filter"):
 τ·A·s⁴ + (A + τ·B − p·T3)·s³ + (B + p − n·T2)·s² + (n − m·T1)·s + m = 0.
 
+With low-passes on α and α' in front of the law (τ_α, τ_r: `error_filters`, for a quick hull whose
+waves stand too close to the loop for the rate filter; docs/stability.md, "The error filters"):
+(A·s³ + B·s²)·(τ_α·s + 1)·(τ_r·s + 1) + m·(1 − T1·s)·(τ_r·s + 1) + n·s·(1 − T2·s)·(τ_α·s + 1)
++ p·s²·(1 − T3·s)·(τ_α·s + 1)·(τ_r·s + 1) = 0, a quintic, checked by its Routh array.
+
 First class, δ = −(m·α + n·α' + p·α''):   (A + p)·s² + (B + n)·s + m = 0.
 
 `docs/stability.md` says what the margins mean and for which lags the Taylor form holds.
@@ -78,6 +83,7 @@ class HurwitzMargins:
     control_class: str = "second"
     lags: Lags = Lags()
     rate_filter: float = 0.0  # s, the second class's rate-order low-pass (0: none)
+    error_filters: tuple[float, float] = (0.0, 0.0)   # s, the low-passes on α and α' (0: none)
 
     @property
     def stable(self) -> bool:
@@ -98,6 +104,8 @@ class HurwitzMargins:
                f"T2={self.lags.rate:g} s T3={self.lags.accel:g} s"
         if self.rate_filter > 0.0:
             head += f", rate filter τ={self.rate_filter:g} s"
+        if self.error_filters != (0.0, 0.0):
+            head += f", error filters τ_α={self.error_filters[0]:g} s τ_r={self.error_filters[1]:g} s"
         rows = [head]
         for c in self.conditions:
             mark = "ok  " if c.satisfied else "FAIL"
@@ -118,6 +126,8 @@ class UnstableGainsError(ValueError):
         law = f"{margins.control_class} class"
         if margins.rate_filter > 0.0:
             law += f" with a {margins.rate_filter:.6g} s rate filter"
+        if margins.error_filters != (0.0, 0.0):
+            law += f" with error filters of {margins.error_filters[0]:.4g} s (α) and {margins.error_filters[1]:.4g} s (α')"
         super().__init__(
             f"gains m={gains.m:.6g}, n={gains.n:.6g}, p={gains.p:.6g} are unstable for the "
             f"{law} ({'; '.join(parts)})" + (f", {when}" if when else "")
@@ -147,12 +157,40 @@ def _check_rate_filter(rate_filter: float) -> None:
         raise ValueError(f"rate_filter must be a finite number >= 0 s, got {rate_filter!r}")
 
 
+def _check_error_filters(error_filters: tuple[float, float]) -> None:
+    if len(error_filters) != 2 or not all(math.isfinite(t) and t >= 0.0 for t in error_filters):
+        raise ValueError(f"error_filters must be two finite time constants >= 0 s (α, α'), got {error_filters!r}")
+
+
+def _error_filtered_polynomial(A: float, B: float, gains: Gains, lags: Lags, rate_filter: float,
+                               error_filters: tuple[float, float]) -> tuple[float, ...]:
+    """The module doc's quintic (times the rate filter's τ·s + 1 on the hull's part when both are on)."""
+    P = np.polynomial.polynomial
+    tau_alpha, tau_rate = error_filters
+    f_alpha, f_rate = (1.0, tau_alpha), (1.0, tau_rate)   # ascending powers
+    hull = P.polymul((0.0, 0.0, B, A), P.polymul(f_alpha, f_rate))
+    hull = P.polymul(hull, (1.0, rate_filter))
+    heading = P.polymul((gains.m, -gains.m * lags.heading), f_rate)
+    rate = P.polymul((0.0, gains.n, -gains.n * lags.rate), f_alpha)
+    accel = P.polymul(P.polymul((0.0, 0.0, gains.p, -gains.p * lags.accel), f_alpha), f_rate)
+    total = P.polyadd(P.polyadd(hull, heading), P.polyadd(rate, accel))
+    coefficients = [float(c) for c in total[::-1]]
+    while len(coefficients) > 1 and coefficients[0] == 0.0:   # a zero τ leaves no term of that order
+        coefficients.pop(0)
+    return tuple(coefficients)
+
+
 def second_class_polynomial(A: float, B: float, gains: Gains, lags: Lags | None = None,
-                            rate_filter: float = 0.0) -> tuple[float, ...]:
+                            rate_filter: float = 0.0,
+                            error_filters: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:
     """Coefficients (highest power first) of the closed loop's characteristic polynomial:
-    the (Taylor-lagged) cubic, or with rate_filter = τ > 0 the quartic of the module doc."""
+    the (Taylor-lagged) cubic, with rate_filter = τ > 0 the quartic of the module doc, with
+    error filters the quintic."""
     _check_rate_filter(rate_filter)
+    _check_error_filters(error_filters)
     lags = lags or Lags()
+    if error_filters != (0.0, 0.0):
+        return _error_filtered_polynomial(A, B, gains, lags, rate_filter, error_filters)
     m, n, p = gains.m, gains.n, gains.p
     t1, t2, t3 = lags.heading, lags.rate, lags.accel
     cubic = (A - p * t3, B + p - n * t2, n - m * t1, m)
@@ -164,15 +202,20 @@ def second_class_polynomial(A: float, B: float, gains: Gains, lags: Lags | None 
 
 
 def second_class_margins(A: float, B: float, gains: Gains, lags: Lags | None = None,
-                         rate_filter: float = 0.0) -> HurwitzMargins:
+                         rate_filter: float = 0.0,
+                         error_filters: tuple[float, float] = (0.0, 0.0)) -> HurwitzMargins:
     """Hurwitz–Blondel conditions of the (Taylor-lagged) cubic; with lags=None the seed §7 ones.
 
     Condition 0 (A − p·T3 > 0, the leading coefficient) is implicit in the seed and DESIGN.md;
     it only matters with an acceleration lag, and without it a cubic whose leading coefficient
     has turned negative would pass conditions 1–3. With rate_filter = τ > 0 the conditions are
-    those of the quartic (`_filtered_margins`); τ = 0 gives exactly the cubic's.
+    those of the quartic (`_filtered_margins`); τ = 0 gives exactly the cubic's. With error
+    filters, the Routh array of the quintic (`_routh_margins`).
     """
     _check_rate_filter(rate_filter)
+    _check_error_filters(error_filters)
+    if error_filters != (0.0, 0.0):
+        return _routh_margins(A, B, gains, lags or Lags(), rate_filter, error_filters)
     if rate_filter > 0.0:
         return _filtered_margins(A, B, gains, lags or Lags(), rate_filter)
     lags = lags or Lags()
@@ -225,6 +268,33 @@ def _filtered_margins(A: float, B: float, gains: Gains, lags: Lags, tau: float) 
     return HurwitzMargins(conditions, "second", lags, tau)
 
 
+def _routh_margins(A: float, B: float, gains: Gains, lags: Lags, rate_filter: float,
+                   error_filters: tuple[float, float]) -> HurwitzMargins:
+    """Routh–Hurwitz: every coefficient and the first column of the Routh array positive.
+
+    Row k+1's first entry is r[k−1][1] − r[k−1][0]·r[k][1]/r[k][0] (the two terms are the condition's,
+    for its relative margin); with all coefficients positive, the loop is stable exactly when the
+    first column is (a zero or negative entry fails, and the rows after it are not meaningful)."""
+    coefficients = second_class_polynomial(A, B, gains, lags, rate_filter, error_filters)
+    degree = len(coefficients) - 1
+    conditions = [_condition(f"coefficient of s^{degree - k}", f"a{degree - k}", (c,))
+                  for k, c in enumerate(coefficients)]
+    rows = [list(coefficients[0::2]), list(coefficients[1::2])]
+    width = len(rows[0])
+    rows = [row + [0.0] * (width + 1 - len(row)) for row in rows]
+    for k in range(2, degree + 1):
+        upper, lower = rows[k - 2], rows[k - 1]
+        pivot = lower[0]
+        if not pivot > 0.0:
+            break   # already failed (its own condition says so)
+        row = [0.0] * (width + 1)
+        for j in range(width):
+            row[j] = upper[j + 1] - upper[0] * lower[j + 1] / pivot
+        conditions.append(_condition(f"Routh row {k}", f"r{k}", (upper[1], -upper[0] * lower[1] / pivot)))
+        rows.append(row)
+    return HurwitzMargins(tuple(conditions), "second", lags, rate_filter, tuple(error_filters))
+
+
 def first_class_margins(A: float, B: float, gains: Gains, lags: Lags | None = None) -> HurwitzMargins:
     """All coefficients of (A + p − n·T2)·s² + (B + n − m·T1)·s + m positive.
 
@@ -257,6 +327,9 @@ def first_class_roots(A: float, B: float, gains: Gains) -> np.ndarray:
     return np.roots([A + gains.p, B + gains.n, gains.m])
 
 
+ERROR_FILTER_SHARE_STEPS = 50   # points between no error filters and full ones the stability check visits (and the end)
+
+
 def check_gains_or_raise(
     A: float,
     B: float,
@@ -266,6 +339,7 @@ def check_gains_or_raise(
     rate_filter: float = 0.0,
     *,
     fade_in: bool = False,
+    error_filters: tuple[float, float] = (0.0, 0.0),
 ) -> HurwitzMargins:
     """Return the margins, or raise UnstableGainsError naming every failing condition.
 
@@ -274,8 +348,23 @@ def check_gains_or_raise(
     is checked too. That covers every τ in between: of the quartic's conditions, the filter
     inertia and damping are linear in τ and the gyrometer one (Δ3) is a quadratic in τ with
     leading coefficient −B²·m < 0, so each is positive between two τ where it is (docs/stability.md).
+    `error_filters` (τ_α, τ_r) are flown anywhere between none and their full value, both in
+    proportion (they fade in after an engage and scale with the sea, controller.py), whatever
+    `fade_in` says; the quintic's conditions are no such simple functions of that share, so the
+    loop is checked at ERROR_FILTER_SHARE_STEPS + 1 points of it (both ends included).
     """
-    if control_class == "second":
+    if control_class == "second" and error_filters != (0.0, 0.0):
+        _check_error_filters(error_filters)
+        for k in range(ERROR_FILTER_SHARE_STEPS):
+            share = k / ERROR_FILTER_SHARE_STEPS
+            partial = (error_filters[0] * share, error_filters[1] * share)
+            filter_now = rate_filter * share if fade_in else rate_filter
+            margins = second_class_margins(A, B, gains, lags, filter_now, partial)
+            if not margins.stable:
+                raise UnstableGainsError(margins, gains, f"with the error filters at {share:.0%} of their time "
+                                         "constants (as while they fade in after an engage, or in a calm sea)")
+        margins = second_class_margins(A, B, gains, lags, rate_filter, error_filters)
+    elif control_class == "second":
         if fade_in and rate_filter > 0.0:
             unfiltered = second_class_margins(A, B, gains, lags, 0.0)
             if not unfiltered.stable:
