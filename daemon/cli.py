@@ -160,7 +160,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             if fade > 0.0:  # both ends of the fade-in hold, so every τ between does (stability.check_gains_or_raise)
                 title += f" (fading in over {fade:g} s after an engage, from the loop above)"
             tables.append((title, second_class_margins(A, B, gains, lags, tau)))
-        filters = assemble.error_filters(config, profile)
+        filters = flown.error_filters   # as flown: shortened for the configured lags if they need it
         if filters != (0.0, 0.0):  # low-passes on α and α' (a quick hull): the loop the daemon flies is the quintic
             fade = config.control.rate_filter_fade_in_s
             title = f"Second class, lags as above, error filters τ_α = {filters[0]:.4g} s, τ_r = {filters[1]:.4g} s"
@@ -237,11 +237,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
                              record=Path(args.record) if args.record else None)
     try:
         A, B = assemble.minorsky_form(profile)
-        gains = assemble.controller(config, profile, spec.law).gains
+        flown = assemble.controller(config, profile, spec.law)
+        gains = flown.gains
         check_gains_or_raise(A, B, gains, assemble.lags(config), spec.law,
                              rate_filter=assemble.rate_filter(config, profile) if spec.law == "second" else 0.0,
                              fade_in=spec.law == "second" and config.control.rate_filter_fade_in_s > 0.0,
-                             error_filters=assemble.error_filters(config, profile) if spec.law == "second" else (0.0, 0.0))
+                             error_filters=getattr(flown, "error_filters", (0.0, 0.0)))
     except UnstableGainsError as err:
         print(f"minorsky sim: refusing to engage: {err}", file=sys.stderr)
         return EXIT_FAILED

@@ -52,8 +52,8 @@ MIN_WAVE_SEPARATION = 5.0   # ω_wave / loop bandwidth below which no filter is 
 # constants in units of 1/ω_loop (the plain design's bandwidth, which does not move with the sea), and
 # its gains are re-balanced for their lag (m, n, p ×). Why, and the bench fit they come from (the
 # 12 m boat, 3 seeds, SS4 and SS6): docs/steering-benchmark.md, "Eighth session".
-ERROR_FILTER_HORIZONS = (1.67, 0.55)
-ERROR_FILTER_GAIN_FACTORS = (1.17, 0.94, 1.03)
+ERROR_FILTER_HORIZONS = (1.72, 0.50)
+ERROR_FILTER_GAIN_FACTORS = (1.25, 0.94, 1.03)
 
 __all__ = ["LqgDesign", "koyama_lqr", "design_model", "stationary_cost", "filtered_stationary_cost", "rate_horizon_for",
            "rate_filter_for", "error_filters_for", "design_for", "RATE_FILTER_HORIZON", "ERROR_FILTER_HORIZONS",

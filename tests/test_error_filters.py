@@ -37,7 +37,7 @@ def _config(vessel: str, **control: object):
 
 
 def test_only_a_hull_whose_waves_stand_close_to_its_loop_gets_them() -> None:
-    assert error_filters_for(1.72, 0.66) == pytest.approx((1.67 / 0.66, 0.55 / 0.66))
+    assert error_filters_for(1.72, 0.66) == pytest.approx((1.72 / 0.66, 0.50 / 0.66))
     assert error_filters_for(MIN_WAVE_SEPARATION * 0.66, 0.66) == (0.0, 0.0)
     assert error_filters_for(None, 0.66) == (0.0, 0.0)
     for vessel in ("mariner", "tanker", "frigate"):
@@ -186,3 +186,16 @@ def test_a_recording_made_before_them_replays_without_them() -> None:
     old = parse_config(recorded_config(recorded))
     assert old.control.error_filters is False
     assert assemble.controller(old, load_vessel(VESSELS / "fast_boat.toml"), "second").error_filters == (0.0, 0.0)
+
+
+def test_check_and_sim_take_the_filters_as_flown(config_dir, capsys: pytest.CaptureFixture[str]) -> None:
+    from minorsky.daemon.cli import main
+
+    path = config_dir / "fast_lagged.toml"
+    path.write_text('vessel = "fast_boat"\n[estimator]\nwave_frequency_rad_s = 1.72\n'
+                    '[lags]\nheading_s = 1.0\nrate_s = 0.5\n')
+    # The whole filters fail the lagged check; the shortened ones are what is flown and checked.
+    assert main(["check", "--config", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "error filters τ_α" in out and "All stability conditions hold" in out
+    assert main(["sim", "--config", str(path), "--no-progress", "--duration", "10"]) == 0
