@@ -234,7 +234,7 @@ class _SteeringCheck:
         return _Check(False, f"rudder moved {_deg(along)} on {ordered_text}")
 
 
-class _LowPass:
+class LowPass:
     """First-order low-pass on an irregular time grid (exact for a held input); `circular` for an
     angle difference in (−π, π]. τ = 0 passes the input through; a repeated time holds the value."""
 
@@ -273,8 +273,8 @@ class AlarmMonitor:
         self._start: float | None = None
         self._reported: dict[tuple[AlarmId, str | None], _Check] = {}
         # The heading monitor: a low-pass per pair of sources compared and one for |r̂|.
-        self._pair_filters: dict[tuple[str, str], _LowPass] = {}
-        self._turn_rate_filter = _LowPass()
+        self._pair_filters: dict[tuple[str, str], LowPass] = {}
+        self._turn_rate_filter = LowPass()
 
     @property
     def limits(self) -> AlarmLimits:
@@ -401,7 +401,7 @@ class AlarmMonitor:
         pair = (usable[0], usable[1])
         first, second = pair
         # Each pair keeps its own filter, so a moment's flap of the second source does not restart it.
-        difference_filter = self._pair_filters.setdefault(pair, _LowPass(circular=True))
+        difference_filter = self._pair_filters.setdefault(pair, LowPass(circular=True))
         difference = abs(difference_filter.step(time, wrap_pi(inp.headings[first] - inp.headings[second]),
                                                 self.limits.heading_monitor_filter))
         limit = self.limits.heading_monitor_limit

@@ -117,20 +117,27 @@ def lqr_design(config: Config, profile: VesselProfile, horizon_factor: float = 1
         rudder_weight=config.control.rudder_weight, filter_horizon=filter_horizon(config),
         horizon_factor=horizon_factor)
     A, B = minorsky_form(profile)
-    gains = design.minorsky_gains
+    gains = design.minorsky_gains   # the plain LQR's; re-balanced only where error filters fly (`controller`)
     filters = designed_error_filters(config, design.bandwidth) if filter_s == 0.0 else (0.0, 0.0)
     if filters != (0.0, 0.0):
-        km, kn, kp = ERROR_FILTER_GAIN_FACTORS   # re-balanced for the filters' lag (lqr.error_filters_for)
-        gains = Gains(gains.m * km, gains.n * kn, gains.p * kp)
-    margins = check_gains_or_raise(A, B, gains, None, "second", rate_filter=filter_s, error_filters=filters)
+        margins = check_gains_or_raise(A, B, rebalanced(gains), None, "second", error_filters=filters)
+    else:
+        margins = check_gains_or_raise(A, B, gains, None, "second", rate_filter=filter_s)
     return GainDesign(gains, "second", design.bandwidth, math.nan, math.nan, A, B, "lqr",
                       tuple(complex(p) for p in design.poles), margins, filter_s, filters)
 
 
+def rebalanced(gains: Gains) -> Gains:
+    """The gains for a law behind the error filters: × ERROR_FILTER_GAIN_FACTORS (lqr.error_filters_for)."""
+    km, kn, kp = ERROR_FILTER_GAIN_FACTORS
+    return Gains(gains.m * km, gains.n * kn, gains.p * kp)
+
+
 def designed_error_filters(config: Config, loop_bandwidth: float) -> tuple[float, float]:
     """The 'lqr' design's low-passes on α and α' (lqr.error_filters_for): none when the estimator
-    has no wave filter, or when the config turns them off (`control.error_filters = false`)."""
-    if not config.control.error_filters or not config.estimator.wave_filter:
+    has no wave filter, when the config turns them off (`control.error_filters = false`), or when it
+    sets a rate filter by hand (`control.rate_filter_s` > 0: one filter on the law, not both)."""
+    if not config.control.error_filters or not config.estimator.wave_filter or (config.control.rate_filter_s or 0.0) > 0.0:
         return 0.0, 0.0
     return error_filters_for(config.estimator.wave_frequency_rad_s, loop_bandwidth)
 
@@ -138,31 +145,48 @@ def designed_error_filters(config: Config, loop_bandwidth: float) -> tuple[float
 ERROR_FILTER_SHORTENING = 0.1   # the share the error filters are shortened by, step by step, for transmission lags
 
 
-def error_filters_within_lags(config: Config, profile: VesselProfile, gains: Gains) -> tuple[float, float]:
-    """The designed error filters, shortened (in steps of a tenth) until the loop with the configured
-    transmission lags and these gains passes the stability check at every share of them; none if
-    no share does. The filters add lag to the heading path, and with T1 on it the fast boat's loop
-    fails the check past half of them (T1 = 1 s, T2 = 0.5 s); the design without lags cannot know that."""
+def error_filters_within_lags(config: Config, profile: VesselProfile, plain: Gains) -> tuple[tuple[float, float], Gains]:
+    """The error filters flown and the gains that go with them: the designed filters, shortened (in
+    steps of a tenth) until the loop with the configured transmission lags (T1 at least a listed
+    magnetic compass's card lag) and the re-balanced gains passes the stability check at every share
+    of them; if no share does, none and `plain` (the gains as designed, with the rate-lag
+    compensation). The filters add lag to the heading path: with T1 = 1 s and T2 = 0.5 s the fast
+    boat's loop fails the check past 30 % of them, which the design without lags cannot know."""
     filters = error_filters(config, profile)
     if filters == (0.0, 0.0):
-        return filters
+        return filters, plain
+    # Re-balanced before the T2 compensation, as designed gains always are (p += n·T2 on the flown n).
+    gains = rate_lag_compensated(rebalanced(design_gains(config, profile)), config.lags.rate_s)
     A, B = minorsky_form(profile)
     configured = lags(config)
+    checked = [configured]
+    if "magnetic" in config.daemon.heading_sources and config.lags.magnetic_card_s > configured.heading:
+        # The card's damping delays the heading like T1 while it steers (a fail-over may hand it the
+        # helm): on the fast boat with the 2 s card the filtered loop swung by ±16° after a fail-over.
+        checked.append(Lags(config.lags.magnetic_card_s, configured.rate, configured.accel))
     steps = round(1.0 / ERROR_FILTER_SHORTENING)
     for k in range(steps, 0, -1):
         share = k / steps
         trial = (filters[0] * share, filters[1] * share)
         try:
-            check_gains_or_raise(A, B, gains, configured, "second", error_filters=trial)
+            for lagged in checked:
+                check_gains_or_raise(A, B, gains, lagged, "second", error_filters=trial)
         except UnstableGainsError:
             continue
         if k < steps:
-            log.warning("error filters shortened to %.0f%% (α %.3g s, α' %.3g s) for the configured transmission lags",
-                        100 * share, *trial)
-        return trial
-    log.warning("no error filters: with the configured transmission lags the loop fails the stability check "
-                "with any share of them")
-    return 0.0, 0.0
+            log.warning("error filters shortened to %.0f%% (α %.3g s, α' %.3g s) for the configured transmission lags "
+                        "(and a listed magnetic compass's card lag, lags.magnetic_card_s)", 100 * share, *trial)
+        return trial, gains
+    log.warning("no error filters: with the configured transmission lags (and a listed magnetic compass's card "
+                "lag, lags.magnetic_card_s) the loop fails the stability check with any share of them; the plain "
+                "design's gains fly")
+    return (0.0, 0.0), plain
+
+
+def design_gains(config: Config, profile: VesselProfile) -> Gains:
+    """The 'lqr' design's plain gains (before any rate-lag compensation)."""
+    with _designing(config, profile):
+        return lqr_design(config, profile).gains
 
 
 def error_filters(config: Config, profile: VesselProfile) -> tuple[float, float]:
@@ -327,10 +351,12 @@ def controller(config: Config, profile: VesselProfile, law: str) -> SecondClassC
         if config.control.gains is None:  # a designed law undoes the configured rate lag T2 (explicit gains: as given)
             designed = rate_lag_compensated(designed, config.lags.rate_s)
         filter_s = rate_filter(config, profile)
+        schedule = sea_state_schedule(config, profile, designed, filter_s)
+        # A quick hull's error filters, and the gains re-balanced for them where they fly.
+        filters, designed = error_filters_within_lags(config, profile, designed)
         return SecondClassController(designed, **limits, rate_filter=filter_s,
                                      rate_filter_fade_in=config.control.rate_filter_fade_in_s,
-                                     schedule=sea_state_schedule(config, profile, designed, filter_s),
-                                     error_filters=error_filters_within_lags(config, profile, designed),
+                                     schedule=schedule, error_filters=filters,
                                      error_filter_full_sea=rad(config.control.error_filters_full_sea_deg))
 
 

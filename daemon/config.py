@@ -164,6 +164,11 @@ class LagsSection(_Strict):
     heading_s: float = Field(0.0, ge=0, le=10, description="transmission lag T1 of the heading, s")
     rate_s: float = Field(0.0, ge=0, le=10, description="transmission lag T2 of the rate, s")
     accel_s: float = Field(0.0, ge=0, le=10, description="transmission lag T3 of the acceleration, s")
+    magnetic_card_s: float = Field(
+        2.0, ge=0, le=30, description="a magnetic compass's card (or fluxgate) damping, s: with a magnetic compass "
+        "among the heading sources, the error filters of a quick hull are shortened for it as for a heading lag "
+        "T1 (the larger of the two); 0: a card without lag"
+    )
 
 
 WAVE_YAW_MAX_DEG = 20.0  # the top of the range wave_yaw_tracking learns in (assemble.estimator)
@@ -360,6 +365,15 @@ class AlarmsSection(_Strict):
     frozen_time_s: float = Field(10.0, gt=0, le=600, description="a value unchanged this long while turning is frozen, s")
     max_consecutive_rejects: int = Field(20, ge=1, le=10000, description="a source gated out this many times running")
     recovery_time_s: float = Field(2.0, ge=0, le=600, description="a failed source must be good this long to return, s")
+    readmit_filter_s: float = Field(
+        10.0, ge=0, le=120, description="a gated-out compass preferred to the steering one is compared with it through "
+        "a low-pass of this time constant before it may return (a damped magnetic card differs from a gyrocompass by "
+        "the wave yaw's fast part), s; 0: the raw difference"
+    )
+    readmit_hold_s: float = Field(
+        30.0, ge=0, le=600, description="... and must agree with it (within half the heading monitor's limit) this long "
+        "without a break, s; 0: a moment's agreement (a witness ranked below the steering compass always returns so)"
+    )
 
 
 READING_KEYS = Literal["gyrocompass", "magnetic", "rate_gyro", "rudder_angle", "radio_bearing",

@@ -86,6 +86,9 @@ LATER_KEYS: dict[tuple[str, str], Any] = {
     ("control", "sea_state_calm_factor"): 1.0,   # no calm-water level: the design flew in calm water
     ("alarms", "heading_monitor_filter_s"): 0.0,  # the heading monitor compared the raw difference
     ("control", "error_filters"): False,         # a quick hull's law took α and α' unfiltered
+    ("alarms", "readmit_hold_s"): 0.0,            # a gated-out compass returned at a moment's agreement
+    ("alarms", "readmit_filter_s"): 0.0,          # ... of the raw difference
+    ("lags", "magnetic_card_s"): 0.0,             # the error filters knew no card lag (they were not there either)
 }
 
 

@@ -48,7 +48,8 @@ STALL_SOURCE = "control_loop"  # the watchdog alarm's source when the loop-watch
 RESTART_SECTIONS = ("drivers", "steering_gear", "nmea", "nmea_output", "can", "mavlink", "zenoh", "control_socket",
                     "state_dir", "record_dir", "record_file_mb", "record_budget_mb", "record_flush_s", "record_file_s",
                     "record_state_s", "heading_sources", "heading_timeout_s", "rate_timeout_s")
-RESTART_ALARM_KEYS = ("frozen_time_s", "max_consecutive_rejects", "recovery_time_s")
+RESTART_ALARM_KEYS = ("frozen_time_s", "max_consecutive_rejects", "recovery_time_s", "readmit_filter_s",
+                      "readmit_hold_s")
 RESTART_SOURCE = "restart"   # the watchdog alarm's source for a previous run that did not stop cleanly
 STATUS_LOG_EVERY = 10  # status intervals between status lines in the log (journal)
 RECORDER_CLOSE_TIMEOUT_S = 10.0  # at shutdown: room for the footer and a slow fsync

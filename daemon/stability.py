@@ -174,10 +174,11 @@ def _error_filtered_polynomial(A: float, B: float, gains: Gains, lags: Lags, rat
     rate = P.polymul((0.0, gains.n, -gains.n * lags.rate), f_alpha)
     accel = P.polymul(P.polymul((0.0, 0.0, gains.p, -gains.p * lags.accel), f_alpha), f_rate)
     total = P.polyadd(P.polyadd(hull, heading), P.polyadd(rate, accel))
-    coefficients = [float(c) for c in total[::-1]]
-    while len(coefficients) > 1 and coefficients[0] == 0.0:   # a zero τ leaves no term of that order
-        coefficients.pop(0)
-    return tuple(coefficients)
+    # Each τ > 0 raises the order by one; a zero τ leaves no term of that order (trimmed by the τ, not
+    # by the value: a leading coefficient that happens to be 0, as A = p·T3, must stay and fail).
+    degree = 3 + sum(1 for tau in (tau_alpha, tau_rate, rate_filter) if tau > 0.0)
+    ascending = [float(c) for c in total] + [0.0] * (degree + 1)   # numpy trims zero high-order terms: put them back
+    return tuple(ascending[degree::-1])
 
 
 def second_class_polynomial(A: float, B: float, gains: Gains, lags: Lags | None = None,

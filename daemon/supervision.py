@@ -13,7 +13,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from minorsky.daemon.alarms import AlarmEvent, AlarmId, AlarmInputs, AlarmLimits, AlarmMonitor
+from minorsky.daemon.alarms import AlarmEvent, AlarmId, AlarmInputs, AlarmLimits, AlarmMonitor, LowPass
 from minorsky.daemon.closed_loop import TickResult
 from minorsky.daemon.config import Config, VesselProfile
 from minorsky.drivers.base import RawReading
@@ -108,6 +108,17 @@ class Supervisor:
         self._configured_resolution = {name: health.resolution for name, health in self.health.items()}
         self._steps: dict[str, float] = {}
         self._last_values: dict[str, float] = {}
+        # Per gated-out compass: the steering compass it is compared with, the filtered difference
+        # and since when it has agreed (None: not now).
+        self._readmission: dict[str, tuple[str, LowPass, float | None]] = {}
+        # A compass preferred to the steering one returns after agreeing through a low-pass for a hold
+        # time ([alarms] readmit_filter_s, readmit_hold_s): on a quick hull in a seaway a damped magnetic
+        # card makes the raw difference swing by ±5°, and a gyrocompass 15° off agreed for a moment,
+        # proved itself over the 2 s recovery time and took the helm back (3 times in 300 s, SS4).
+        self.readmit_filter = a.readmit_filter_s
+        self.readmit_hold = a.readmit_hold_s
+        self._gated_since: dict[str, float] = {}   # when each heading source was first seen gated out
+        self._first_select: float | None = None
 
     def observe(self, raw: RawReading, reading: Reading | None) -> None:
         health = self.health.get(raw.source)
@@ -215,17 +226,53 @@ class Supervisor:
     def _readmit_agreeing(self, now: float) -> None:
         """A source gated out while another steered is not fed to the estimator, so no verdict
         could clear it: once it agrees with the steering source again (within half the heading
-        monitor's limit) it may prove itself healthy over its recovery time."""
+        monitor's limit) it may prove itself healthy over its recovery time. A source preferred to
+        the steering one would take the helm back once proven, so it must agree through the heading
+        `readmit_filter` low-pass for `readmit_hold` s; a witness (ranked below) is only
+        heard again, and a moment's agreement re-admits it, as before (that is how a witness gated
+        out while the estimate followed a jump of the steering compass gets to refute it). So is a
+        source gated out while the sources first report (`startup_time`): the estimator has not
+        settled then, and its rejects say nothing about the compass (the fast boat in SS4 gated a
+        healthy gyrocompass out 4 s after power-on)."""
+        if self._first_select is None:
+            self._first_select = now
+        for name in self.priorities:
+            if self.health[name].gated_out:
+                self._gated_since.setdefault(name, now)
+            else:
+                self._gated_since.pop(name, None)
         steering = self.selected
         if steering is None or steering not in self.headings:
+            self._readmission.clear()
             return
         agree = 0.5 * self.alarms.limits.heading_monitor_limit
+        tau = self.readmit_filter
+        settling_until = self._first_select + self.alarms.limits.startup_time
         for name in self.priorities:
             health = self.health[name]
-            if (name != steering and health.gated_out and name in self.headings
-                    and abs(wrap_pi(self.headings[name] - self.headings[steering])) < agree):
-                log.info("%s agrees with %s again: re-admitted on probation", name, steering)
+            if name == steering or not health.gated_out or name not in self.headings:
+                self._readmission.pop(name, None)
+                continue
+            if (self.priorities.index(name) > self.priorities.index(steering)
+                    or self._gated_since[name] <= settling_until):
+                if abs(wrap_pi(self.headings[name] - self.headings[steering])) < agree:
+                    log.info("%s agrees with %s again: re-admitted on probation", name, steering)
+                    health.accepted(now)
+                continue
+            against, difference, since = self._readmission.get(name, (None, None, None))
+            if against != steering or difference is None:   # a new comparison starts from the raw difference
+                against, difference, since = steering, LowPass(circular=True), None
+            filtered = difference.step(now, wrap_pi(self.headings[name] - self.headings[steering]), tau)
+            if abs(filtered) < agree:
+                since = now if since is None else since
+            else:
+                since = None
+            self._readmission[name] = (against, difference, since)
+            if since is not None and now - since >= self.readmit_hold:
+                log.info("%s agrees with %s again (within %.1f° through a %g s low-pass for %.0f s): "
+                         "re-admitted on probation", name, steering, math.degrees(abs(filtered)), tau, now - since)
                 health.accepted(now)
+                self._readmission.pop(name, None)
 
     def select(self, now: float, estimate: HeadingEstimate | None) -> str | None:
         """The heading source to steer by now (None: no valid heading)."""

@@ -98,6 +98,15 @@ class Rig:
 TWO_COMPASSES = '[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]\n'
 
 
+def engaged_rig(directory: Path, extra: str = "") -> Rig:
+    """The Mariner of `write_config` (sea state 1), engaged (AUTO) 20 s in, 20 s on."""
+    rig = Rig(write_config(directory, extra=extra))
+    rig.step(20.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    rig.step(20.0)
+    return rig
+
+
 def engaged_fast_boat(directory: Path, sea_state: int, extra: str = "", seed: int = 1) -> Rig:
     """The 12 m boat with a gyrocompass and a magnetic compass, engaged (AUTO) 20 s in, 60 s on.
     The rig's wave frequency is the Mariner's; the boat gets the profile's default instead."""

@@ -199,3 +199,61 @@ def test_check_and_sim_take_the_filters_as_flown(config_dir, capsys: pytest.Capt
     out = capsys.readouterr().out
     assert "error filters τ_α" in out and "All stability conditions hold" in out
     assert main(["sim", "--config", str(path), "--no-progress", "--duration", "10"]) == 0
+
+
+def test_a_listed_magnetic_compass_counts_its_card_lag(caplog: pytest.LogCaptureFixture) -> None:
+    # The 2 s card of a magnetic compass delays the heading like T1 while it steers: the filtered loop
+    # swung by ±16° after a fail-over to it (fast boat, SS4). The lagged loop fails every share, so
+    # none is flown; a card without lag (0 s) leaves them whole.
+    profile = load_vessel(VESSELS / "fast_boat.toml")
+
+    def flown(card_s: float, sources: list[str]) -> tuple[float, float]:
+        config = parse_config({"vessel": "fast_boat", "lags": {"magnetic_card_s": card_s},
+                               "daemon": {"heading_sources": sources}, "estimator": {"wave_frequency_rad_s": 1.72}})
+        return assemble.controller(config, profile, "second").error_filters
+
+    whole = assemble.controller(_config("fast_boat"), profile, "second").error_filters
+    with caplog.at_level("WARNING"):
+        assert flown(2.0, ["gyrocompass", "magnetic"]) == (0.0, 0.0)
+    assert "no error filters" in caplog.text
+    assert flown(0.0, ["gyrocompass", "magnetic"]) == whole
+    assert flown(2.0, ["gyrocompass"]) == whole          # no magnetic compass, no card
+    shortened = flown(1.0, ["magnetic"])
+    assert 0.0 < shortened[0] < whole[0]
+
+
+def test_a_rate_filter_set_by_hand_flies_alone() -> None:
+    # One filter on the law, not both: with both, start-up refused a config that had run (the sextic
+    # failed with T1 = 1 s, T2 = 0.5 s) and `check` never showed that loop.
+    profile = load_vessel(VESSELS / "fast_boat.toml")
+    config = parse_config({"vessel": "fast_boat", "control": {"rate_filter_s": 0.25},
+                           "lags": {"heading_s": 1.0, "rate_s": 0.5}, "estimator": {"wave_frequency_rad_s": 1.72}})
+    controller = assemble.controller(config, profile, "second")
+    assert controller.rate_filter == 0.25 and controller.error_filters == (0.0, 0.0)
+    plain = assemble.controller(_config("fast_boat", error_filters=False, rate_filter_s=0.25), profile, "second")
+    assert controller.gains.m == pytest.approx(plain.gains.m)   # not re-balanced
+    check_gains_or_raise(FAST_A, FAST_B, controller.gains, assemble.lags(config), "second", 0.25, fade_in=True)
+
+
+def test_when_no_share_survives_the_lags_the_plain_gains_fly() -> None:
+    # T1 = 1.8 s: the re-balanced gains fail condition 2 unfiltered (m × 1.25 shrinks n − m·T1), the
+    # plain ones pass; the daemon used to refuse to start where the plain design flies.
+    profile = load_vessel(VESSELS / "fast_boat.toml")
+    config = parse_config({"vessel": "fast_boat", "lags": {"heading_s": 1.8}, "estimator": {"wave_frequency_rad_s": 1.72}})
+    controller = assemble.controller(config, profile, "second")
+    assert controller.error_filters == (0.0, 0.0)
+    plain = assemble.controller(_config("fast_boat", error_filters=False), profile, "second")
+    assert controller.gains == plain.gains
+    check_gains_or_raise(FAST_A, FAST_B, controller.gains, assemble.lags(config), "second")
+    with pytest.raises(UnstableGainsError):
+        check_gains_or_raise(FAST_A, FAST_B, assemble.rebalanced(plain.gains), assemble.lags(config), "second")
+
+
+def test_a_leading_coefficient_that_is_zero_fails() -> None:
+    # A = p·T3: the cubic fails condition 0; the filtered polynomial keeps its zero leading term and fails too.
+    gains, lags = Gains(0.5, 1.6, FAST_A / 0.5), Lags(0.0, 0.0, 0.5)
+    assert not second_class_margins(FAST_A, FAST_B, gains, lags).stable
+    for filters in ((1.0, 0.0), (0.0, 1.0), (1.0, 1.0)):
+        polynomial = second_class_polynomial(FAST_A, FAST_B, gains, lags, 0.0, filters)
+        assert len(polynomial) == 4 + sum(t > 0.0 for t in filters) and polynomial[0] == 0.0
+        assert not second_class_margins(FAST_A, FAST_B, gains, lags, 0.0, filters).stable

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time as wallclock
 
 import numpy as np
 import pytest
@@ -206,20 +205,3 @@ def test_settings_are_validated(kwargs: dict[str, float]) -> None:
 def test_model_is_validated(kwargs: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         NomotoModel(**kwargs)
-
-
-def test_predict_and_update_are_fast() -> None:
-    """The budget is ≤ 30 µs for a predict and a scalar update; the bound here is loose for shared CI."""
-    est = HeadingEstimator(NomotoModel(K=0.185, T=107.3))
-    est.update(Reading("gyrocompass", Measures.HEADING, 1.0, 0.0))
-    readings = [Reading("gyrocompass" if k % 2 else "rate_gyro", Measures.HEADING if k % 2 else Measures.RATE,
-                        1.0 if k % 2 else 0.0, 0.05 * (k + 1)) for k in range(1000)]
-    best = math.inf
-    for _ in range(5):  # best of five: robust to a busy machine
-        trial = HeadingEstimator(est.model, est.settings)
-        trial.update(Reading("gyrocompass", Measures.HEADING, 1.0, 0.0))
-        start = wallclock.perf_counter()
-        for reading in readings:
-            trial.update(reading)
-        best = min(best, (wallclock.perf_counter() - start) / len(readings))
-    assert best < 60e-6

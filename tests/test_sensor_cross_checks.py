@@ -12,15 +12,7 @@ import pytest
 from minorsky.estimation.health import FROZEN_VALUE, SourceHealth
 from minorsky.estimation.readings import Measures
 
-from fake_clock_rig import Rig, write_config
-
-
-def engaged_rig(tmp_path: Path, extra: str = "") -> Rig:
-    rig = Rig(write_config(tmp_path, extra=extra))
-    rig.step(20.0)
-    assert rig.command(command="engage")["mode"] == "auto"
-    rig.step(20.0)
-    return rig
+from fake_clock_rig import Rig, engaged_rig, write_config
 
 
 def test_a_stuck_rate_gyro_is_found_by_the_compass_and_left_out(tmp_path: Path) -> None:
@@ -146,8 +138,8 @@ def test_a_steering_compass_that_jumps_is_failed_over_while_the_other_agrees(tmp
     assert rig.daemon.assembly.loop.estimator.reacquired == {}  # the jump was never taken for the ship's
     rig.step(60.0)
     assert abs(rig.true_heading_deg() - set_heading) < 2.0     # before: steered 30° off course
-    jump["deg"] = 0.0  # the gyrocompass reads right again: re-admitted, proven, preferred again
-    rig.step(20.0)
+    jump["deg"] = 0.0  # reads right again: re-admitted (agreeing through a 10 s low-pass for 30 s), proven, preferred
+    rig.step(70.0)
     assert supervisor.selected == "gyrocompass" and rig.status("gyrocompass").healthy
 
 

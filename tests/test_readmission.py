@@ -1,0 +1,83 @@
+"""Re-admission of a gated-out compass (daemon/supervision.py `_readmit_agreeing`).
+
+A compass gated out while another steers is not fed to the estimator, so only agreement with the
+steering compass can bring it back. A compass preferred to the steering one takes the helm back once
+re-admitted and proven (2 s), so it must agree through the heading monitor's low-pass for
+`[alarms] readmit_hold_s` (30 s) through a `readmit_filter_s` (10 s) low-pass; a moment's agreement was enough before, and on the quick hull in a seaway a
+gyrocompass 15° off agreed with the damped magnetic card for a moment and took the helm back again
+and again. A witness ranked below the steering compass is still re-admitted at a moment's agreement.
+Fake-clock daemon (tests/fake_clock_rig.py).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from fake_clock_rig import TWO_COMPASSES, engaged_fast_boat, engaged_rig
+
+READMIT_HOLD_S = 30.0   # the default [alarms] readmit_hold_s
+
+
+
+
+def _offset(rig, degrees: dict[str, float]) -> None:
+    rig.filters.append(lambda source, value: (value + math.radians(degrees["deg"])) % (2 * math.pi)
+                       if source == "gyrocompass" else value)
+
+
+def test_a_moment_of_agreement_does_not_give_a_faulty_compass_the_helm_back(tmp_path: Path) -> None:
+    rig = engaged_rig(tmp_path, extra=TWO_COMPASSES)
+    supervisor = rig.daemon.supervisor
+    jump = {"deg": 30.0}
+    _offset(rig, jump)
+    rig.step(30.0)
+    assert supervisor.selected == "magnetic" and not rig.status("gyrocompass").healthy
+    jump["deg"] = 0.0          # right for 10 s (a raw agreement, and through the filter for a few s) ...
+    rig.step(10.0)
+    jump["deg"] = 30.0         # ... then off again
+    for _ in range(600):
+        rig.step(0.1)
+        assert supervisor.selected == "magnetic"
+    # Right for longer than the hold: re-admitted, proven and preferred again.
+    jump["deg"] = 0.0
+    rig.step(READMIT_HOLD_S + 40.0)   # the 10 s filter's way down from 30°, then the hold
+    assert supervisor.selected == "gyrocompass" and rig.status("gyrocompass").healthy
+
+
+def test_a_gyrocompass_jump_in_a_seaway_stays_failed_over(tmp_path: Path) -> None:
+    # The fast boat in SS4, seed 2, a 15° jump of the steering gyrocompass: failed over within 30 s
+    # as before; then, with a moment's agreement, it came back and steered 224 s of the next 270.
+    rig = engaged_fast_boat(tmp_path, sea_state=4, seed=2)
+    supervisor = rig.daemon.supervisor
+    _offset(rig, {"deg": 15.0})
+    rig.step(30.0)
+    assert supervisor.selected == "magnetic"
+    steered_by_faulty = 0
+    for _ in range(2700):   # 270 s
+        rig.step(0.1)
+        steered_by_faulty += supervisor.selected == "gyrocompass"
+    assert steered_by_faulty == 0
+    assert "heading_source_failure" in supervisor.active()
+
+
+def test_without_a_hold_a_moment_of_agreement_gives_it_back_as_before(tmp_path: Path) -> None:
+    rig = engaged_rig(tmp_path, extra=TWO_COMPASSES + "[alarms]\nreadmit_hold_s = 0.0\nreadmit_filter_s = 0.0\n")
+    supervisor = rig.daemon.supervisor
+    jump = {"deg": 30.0}
+    _offset(rig, jump)
+    rig.step(30.0)
+    assert supervisor.selected == "magnetic"
+    jump["deg"] = 0.0
+    rig.step(10.0)
+    assert supervisor.selected == "gyrocompass"
+
+
+def test_a_recording_made_before_the_hold_replays_without_it() -> None:
+    from minorsky.daemon.config import parse_config
+    from minorsky.daemon.replay import recorded_config
+
+    recorded = parse_config({"vessel": "mariner"}).model_dump(mode="json", exclude_none=True)
+    del recorded["alarms"]["readmit_hold_s"], recorded["alarms"]["readmit_filter_s"], recorded["lags"]["magnetic_card_s"]
+    old = parse_config(recorded_config(recorded))
+    assert (old.alarms.readmit_hold_s, old.alarms.readmit_filter_s, old.lags.magnetic_card_s) == (0.0, 0.0, 0.0)
