@@ -371,9 +371,18 @@ class AlarmsSection(_Strict):
         "the wave yaw's fast part), s; 0: the raw difference"
     )
     readmit_hold_s: float = Field(
-        30.0, ge=0, le=600, description="... and must agree with it (within half the heading monitor's limit) this long "
-        "without a break, s; 0: a moment's agreement (a witness ranked below the steering compass always returns so)"
+        30.0, ge=0, le=600, description="... and must agree with it (within the heading monitor's limit) this long "
+        "without a break, s; 0: a moment's agreement within half that limit (as a witness ranked below the steering "
+        "compass always returns)"
     )
+
+    @model_validator(mode="after")
+    def _a_hold_needs_a_filter(self) -> AlarmsSection:
+        if self.readmit_hold_s > 0.0 and self.readmit_filter_s == 0.0:
+            raise ValueError("readmit_hold_s > 0 needs readmit_filter_s > 0: the raw difference between a gyrocompass "
+                             "and a damped magnetic card in a seaway never stays within the limit for the hold "
+                             "(readmit_hold_s = 0 for a moment's agreement)")
+        return self
 
 
 READING_KEYS = Literal["gyrocompass", "magnetic", "rate_gyro", "rudder_angle", "radio_bearing",

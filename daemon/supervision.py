@@ -58,6 +58,30 @@ class _Anchor:
         return base + (BIAS_ALLOWANCE + 3.0 * self.bias_std) * (now - self.time)
 
 
+class _Readmission:
+    """A gated-out compass's comparison with the steering one `against`: the non-magnetic side's
+    heading through the card's lag (when exactly one of the two is the magnetic compass), their
+    difference through the re-admission low-pass, and since when it has agreed (None: not now)."""
+
+    __slots__ = ("against", "card", "difference", "since")
+
+    def __init__(self, against: str) -> None:
+        self.against = against
+        self.card = LowPass(circular=True)
+        self.difference = LowPass(circular=True)
+        self.since: float | None = None
+
+    def step(self, now: float, name: str, steering: str, headings: dict[str, float], card_lag: float,
+             tau: float) -> float:
+        own, other = headings[name], headings[steering]
+        if (name == "magnetic") != (steering == "magnetic"):
+            if name == "magnetic":
+                other = self.card.step(now, other, card_lag)
+            else:
+                own = self.card.step(now, own, card_lag)
+        return self.difference.step(now, wrap_pi(own - other), tau)
+
+
 def alarm_limits(config: Config) -> AlarmLimits:
     a = config.alarms
     return AlarmLimits(
@@ -108,17 +132,17 @@ class Supervisor:
         self._configured_resolution = {name: health.resolution for name, health in self.health.items()}
         self._steps: dict[str, float] = {}
         self._last_values: dict[str, float] = {}
-        # Per gated-out compass: the steering compass it is compared with, the filtered difference
-        # and since when it has agreed (None: not now).
-        self._readmission: dict[str, tuple[str, LowPass, float | None]] = {}
+        # Per gated-out compass preferred to the steering one: its comparison with the steering one.
+        self._readmission: dict[str, _Readmission] = {}
         # A compass preferred to the steering one returns after agreeing through a low-pass for a hold
         # time ([alarms] readmit_filter_s, readmit_hold_s): on a quick hull in a seaway a damped magnetic
         # card makes the raw difference swing by ±5°, and a gyrocompass 15° off agreed for a moment,
         # proved itself over the 2 s recovery time and took the helm back (3 times in 300 s, SS4).
         self.readmit_filter = a.readmit_filter_s
         self.readmit_hold = a.readmit_hold_s
-        self._gated_since: dict[str, float] = {}   # when each heading source was first seen gated out
-        self._first_select: float | None = None
+        self.card_lag = config.lags.magnetic_card_s
+        self._startup_time = a.startup_time_s       # read once: a reload must not reopen the window
+        self._first_heard: dict[str, float] = {}    # when each heading source first gave a heading
 
     def observe(self, raw: RawReading, reading: Reading | None) -> None:
         health = self.health.get(raw.source)
@@ -225,54 +249,66 @@ class Supervisor:
 
     def _readmit_agreeing(self, now: float) -> None:
         """A source gated out while another steered is not fed to the estimator, so no verdict
-        could clear it: once it agrees with the steering source again (within half the heading
-        monitor's limit) it may prove itself healthy over its recovery time. A source preferred to
-        the steering one would take the helm back once proven, so it must agree through the heading
-        `readmit_filter` low-pass for `readmit_hold` s; a witness (ranked below) is only
-        heard again, and a moment's agreement re-admits it, as before (that is how a witness gated
-        out while the estimate followed a jump of the steering compass gets to refute it). So is a
-        source gated out while the sources first report (`startup_time`): the estimator has not
-        settled then, and its rejects say nothing about the compass (the fast boat in SS4 gated a
-        healthy gyrocompass out 4 s after power-on)."""
-        if self._first_select is None:
-            self._first_select = now
+        could clear it: once it agrees with the steering source again it may prove itself healthy
+        over its recovery time. A witness (ranked below the steering source) is only heard again, and
+        a moment's agreement within half the heading monitor's limit re-admits it, as before (that is
+        how a witness gated out while the estimate followed a jump of the steering compass gets to
+        refute it); so is a source within `startup_time` of its first report (the estimator has not
+        settled then: the fast boat in SS4 gated a healthy gyrocompass out 4 s after power-on). A
+        source preferred to the steering one takes the helm back once proven, so it must agree
+        within the monitor's limit through a `readmit_filter` low-pass for `readmit_hold` s without a
+        break, the non-magnetic side of a pair with one magnetic compass passed through the card's
+        lag first (in a turn a 2 s card trails by 2 s × the rate of turn). Either source silent past
+        its timeout stops the comparison (a held heading proves nothing)."""
         for name in self.priorities:
-            if self.health[name].gated_out:
-                self._gated_since.setdefault(name, now)
-            else:
-                self._gated_since.pop(name, None)
+            if name in self.headings:
+                self._first_heard.setdefault(name, now)
         steering = self.selected
-        if steering is None or steering not in self.headings:
-            self._readmission.clear()
+        if steering is None or steering not in self.headings or self._silent(steering, now):
+            # Nothing to compare with this tick; a comparison under way waits. With no steering
+            # compass left, one that was agreeing with the last is the best there is: on probation.
+            for name, comparison in list(self._readmission.items()):
+                health = self.health[name]
+                if (comparison.since is not None and health.gated_out and not self._silent(name, now)
+                        and (steering is None or self._silent(steering, now))):
+                    log.info("%s re-admitted on probation: %s is silent, and it was agreeing with it for %.0f s",
+                             name, comparison.against, now - comparison.since)
+                    health.accepted(now)
+                    del self._readmission[name]
             return
-        agree = 0.5 * self.alarms.limits.heading_monitor_limit
-        tau = self.readmit_filter
-        settling_until = self._first_select + self.alarms.limits.startup_time
+        limit = self.alarms.limits.heading_monitor_limit
         for name in self.priorities:
             health = self.health[name]
-            if name == steering or not health.gated_out or name not in self.headings:
+            if name == steering or not health.gated_out or name not in self.headings or self._silent(name, now):
                 self._readmission.pop(name, None)
                 continue
-            if (self.priorities.index(name) > self.priorities.index(steering)
-                    or self._gated_since[name] <= settling_until):
-                if abs(wrap_pi(self.headings[name] - self.headings[steering])) < agree:
+            difference = wrap_pi(self.headings[name] - self.headings[steering])
+            if (self.readmit_hold <= 0.0 or self.priorities.index(name) > self.priorities.index(steering)
+                    or now - self._first_heard[name] <= self._startup_time):
+                if abs(difference) < 0.5 * limit:
                     log.info("%s agrees with %s again: re-admitted on probation", name, steering)
                     health.accepted(now)
+                self._readmission.pop(name, None)
                 continue
-            against, difference, since = self._readmission.get(name, (None, None, None))
-            if against != steering or difference is None:   # a new comparison starts from the raw difference
-                against, difference, since = steering, LowPass(circular=True), None
-            filtered = difference.step(now, wrap_pi(self.headings[name] - self.headings[steering]), tau)
-            if abs(filtered) < agree:
-                since = now if since is None else since
+            comparison = self._readmission.get(name)
+            if comparison is None or comparison.against != steering:
+                comparison = _Readmission(steering)
+                self._readmission[name] = comparison
+            filtered = comparison.step(now, name, steering, self.headings, self.card_lag, self.readmit_filter)
+            if abs(filtered) < limit:
+                comparison.since = now if comparison.since is None else comparison.since
             else:
-                since = None
-            self._readmission[name] = (against, difference, since)
-            if since is not None and now - since >= self.readmit_hold:
+                comparison.since = None
+            if comparison.since is not None and now - comparison.since >= self.readmit_hold:
                 log.info("%s agrees with %s again (within %.1f° through a %g s low-pass for %.0f s): "
-                         "re-admitted on probation", name, steering, math.degrees(abs(filtered)), tau, now - since)
+                         "re-admitted on probation", name, steering, math.degrees(abs(filtered)), self.readmit_filter,
+                         now - comparison.since)
                 health.accepted(now)
                 self._readmission.pop(name, None)
+
+    def _silent(self, name: str, now: float) -> bool:
+        seen = self.health[name].last_seen
+        return seen is None or now - seen > self.health[name].timeout
 
     def select(self, now: float, estimate: HeadingEstimate | None) -> str | None:
         """The heading source to steer by now (None: no valid heading)."""

@@ -176,6 +176,11 @@ class SourceHealth:
         return self._last_innovation
 
     @property
+    def last_seen(self) -> float | None:
+        """When the source last reported (a reading, valid or not), s; None before the first."""
+        return self._last_seen
+
+    @property
     def gated_out(self) -> bool:
         """Failed for "gated out repeatedly", until a reading of it is accepted (or `accepted` is called)."""
         return self._gated_since is not None

@@ -2,7 +2,7 @@
 
 A compass gated out while another steers is not fed to the estimator, so only agreement with the
 steering compass can bring it back. A compass preferred to the steering one takes the helm back once
-re-admitted and proven (2 s), so it must agree through the heading monitor's low-pass for
+re-admitted and proven (2 s), so it must agree within the heading monitor's limit for
 `[alarms] readmit_hold_s` (30 s) through a `readmit_filter_s` (10 s) low-pass; a moment's agreement was enough before, and on the quick hull in a seaway a
 gyrocompass 15° off agreed with the damped magnetic card for a moment and took the helm back again
 and again. A witness ranked below the steering compass is still re-admitted at a moment's agreement.
@@ -14,7 +14,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from fake_clock_rig import TWO_COMPASSES, engaged_fast_boat, engaged_rig
+import pytest
+from fake_clock_rig import TWO_COMPASSES, Rig, engaged_fast_boat, engaged_rig, write_config
+
+from minorsky.daemon.config import ConfigError, parse_config
+from minorsky.daemon.supervision import _Readmission
 
 READMIT_HOLD_S = 30.0   # the default [alarms] readmit_hold_s
 
@@ -81,3 +85,67 @@ def test_a_recording_made_before_the_hold_replays_without_it() -> None:
     del recorded["alarms"]["readmit_hold_s"], recorded["alarms"]["readmit_filter_s"], recorded["lags"]["magnetic_card_s"]
     old = parse_config(recorded_config(recorded))
     assert (old.alarms.readmit_hold_s, old.alarms.readmit_filter_s, old.lags.magnetic_card_s) == (0.0, 0.0, 0.0)
+
+
+def test_the_window_at_power_on_closes(tmp_path: Path) -> None:
+    # A gyrocompass 15° off from 3 s after power-on is gated out at 4.5 s, inside the start-up window
+    # (a moment's agreement there); the window closing must put it on the hold: it came back in the
+    # swing after the 120 s wind step and steered 183 s of 300, 15° off course.
+    path = write_config(tmp_path, vessel="fast_boat", sea_state=4, extra=TWO_COMPASSES)
+    path.write_text(path.read_text().replace("wave_frequency_rad_s = 0.95\n", ""), encoding="utf-8")
+    rig = Rig(path)
+    supervisor = rig.daemon.supervisor
+    rig.step(3.0)
+    _offset(rig, {"deg": 15.0})
+    rig.step(17.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    rig.step(20.0)
+    steered_by_faulty = 0
+    for _ in range(2800):   # to 320 s
+        rig.step(0.1)
+        steered_by_faulty += supervisor.selected == "gyrocompass"
+    assert steered_by_faulty == 0
+
+
+def test_a_healthy_compass_returns_beside_a_witness_a_few_degrees_off(tmp_path: Path) -> None:
+    # The magnetic compass 3° off (a residual deviation, inside the monitor's 5°): compared within half
+    # the limit, the healthy gyrocompass never came back.
+    # (From the fail-over on: with the witness 3° off from the start, the 30° jump is followed instead
+    # of failed over — a defect of the dispute, older than this rule, in the session's closing note.)
+    rig = engaged_rig(tmp_path, extra=TWO_COMPASSES)
+    supervisor = rig.daemon.supervisor
+    jump, deviation = {"deg": 30.0}, {"deg": 0.0}
+    rig.filters.append(lambda source, value: (value + math.radians(deviation["deg"])) % (2 * math.pi)
+                       if source == "magnetic" else value)
+    _offset(rig, jump)
+    rig.step(10.0)
+    assert supervisor.selected == "magnetic"
+    jump["deg"], deviation["deg"] = 0.0, 3.0
+    steered = 0
+    for _ in range(int((READMIT_HOLD_S + 40.0) / 0.1)):
+        rig.step(0.1)
+        steered += supervisor.selected == "gyrocompass"
+    # Given the helm back. (On this ship it is gated out again soon after: the estimate had followed
+    # the witness 3° off, and the gyrocompass's readings are rejected against it — a hand-back the
+    # estimator does not re-acquire, older than this rule, in the session's closing note.)
+    assert steered > 0
+
+
+def test_the_card_lag_is_taken_out_of_a_turn() -> None:
+    # A steady 5°/s turn: a 2 s card trails the gyrocompass by 10°, and without the card's lag on the
+    # gyrocompass side the difference would never come within the 5° limit.
+    dt, rate, card = 0.05, math.radians(5.0), 2.0
+    comparison, magnetic = _Readmission("magnetic"), 0.0
+    for k in range(2400):   # 120 s
+        t = k * dt
+        gyro = rate * t
+        magnetic += (gyro - magnetic) * (1.0 - math.exp(-dt / card))
+        filtered = comparison.step(t, "gyrocompass", "magnetic", {"gyrocompass": gyro, "magnetic": magnetic}, card, 10.0)
+    assert abs(gyro - magnetic) > math.radians(9.0)
+    assert abs(filtered) < math.radians(0.5)
+
+
+def test_a_hold_needs_a_filter() -> None:
+    with pytest.raises(ConfigError, match="readmit_hold_s > 0 needs readmit_filter_s > 0"):
+        parse_config({"vessel": "mariner", "alarms": {"readmit_filter_s": 0.0}})
+    assert parse_config({"vessel": "mariner", "alarms": {"readmit_filter_s": 0.0, "readmit_hold_s": 0.0}})
