@@ -21,7 +21,9 @@ the gate for every source, as before the soft zone existed. After
 `reacquire_after` consecutive rejects from one source, if no other source of the same quantity
 was accepted meanwhile, the covariance of what it observes (ψ_lf and the wave states for a
 compass, b for a rate gyro) is reset to its initial value and that reading is taken ungated
-(`reacquired[source]`); with a healthy second source the odd one stays rejected. Each source's
+(`reacquired[source]`); with a healthy second source the odd one stays rejected, and so it does
+while another source is rejected by less than WITNESS_RATIO of its innovation (a witness a few
+degrees off by deviation still backs the estimate against a 30° jump). Each source's
 R is raised by covariance matching when the model cannot explain its readings (`noise_scales`),
 and ω0 and σ_w of the wave model, or σ_w alone (`wave_frequency_adaptation` False, the daemon's
 default), can track the sea (`wave_adaptation`); see `adaptation`.
@@ -50,6 +52,7 @@ from .readings import Measures, Reading
 from .results import HeadingEstimate, UpdateResult
 
 logger = logging.getLogger(__name__)
+WITNESS_RATIO = 1.0 / 3.0   # a witness rejected by less than this share of the jump's innovation blocks re-acquisition
 
 
 _INPUT_RESULT = UpdateResult(accepted=True, innovation=None, nis=None)
@@ -80,6 +83,8 @@ class HeadingEstimator(KalmanKernel):
         self.reacquired: dict[str, int] = {}
         self._reject_run: dict[str, tuple[int, float]] = {}  # source → (consecutive rejects, since)
         self._last_accepted: dict[Measures, dict[str, float]] = {Measures.HEADING: {}, Measures.RATE: {}}
+        # Per source, its latest rejected reading: (time, |innovation|) — a witness's, for re-acquisition.
+        self._last_rejected: dict[Measures, dict[str, tuple[float, float]]] = {Measures.HEADING: {}, Measures.RATE: {}}
         self._noise: dict[str, NoiseScale] = {}
         self._waves: WaveTracker | None = None
         if self.settings.wave_filter and self.settings.wave_adaptation:
@@ -152,7 +157,8 @@ class HeadingEstimator(KalmanKernel):
         var = self._default_var[measures] if reading.std is None else reading.std * reading.std
         run = self._reject_run.get(source)
         if run is not None and run[0] >= self.settings.reacquire_after:
-            if not self._other_source_accepted(measures, source, run[1]):
+            if not (self._other_source_accepted(measures, source, run[1])
+                    or self._nearer_witness(measures, source, run[1])):
                 return self._reacquire(measures, source, value, var, row, run[0])
         noise = self._noise_scale(source)
         nominal = var
@@ -165,6 +171,7 @@ class HeadingEstimator(KalmanKernel):
         if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
             self.rejected[source] = self.rejected.get(source, 0) + 1
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
+            self._last_rejected[measures][source] = (self._time, abs(y))
             logger.debug("%s: %s rejected, innovation %.4g, NIS %.3g", source, measures.value, y, nis)
             return UpdateResult(accepted=False, innovation=y, nis=nis)
         downweighted = nis > self.settings.soft_gate
@@ -296,6 +303,18 @@ class HeadingEstimator(KalmanKernel):
 
     def _other_source_accepted(self, measures: Measures, source: str, since: float) -> bool:
         return any(t >= since for other, t in self._last_accepted[measures].items() if other != source)
+
+    def _nearer_witness(self, measures: Measures, source: str, since: float) -> bool:
+        """Another source of the quantity was rejected during this source's run, but by less than
+        WITNESS_RATIO of this source's latest innovation: it backs the estimate against the jump (a
+        witness 3° off by deviation, rejected with a ship's tight R, let a 30° jump of the steering
+        gyrocompass be re-acquired instead of failed over). Readings rejected alike (a lagging card
+        after a long turn) do not block it."""
+        own = self._last_rejected[measures].get(source)
+        if own is None:
+            return False
+        return any(t >= since and y < WITNESS_RATIO * own[1]
+                   for other, (t, y) in self._last_rejected[measures].items() if other != source)
 
     def _reacquire(self, measures: Measures, source: str, value: float, var: float,
                    row: DelayedRow | None, rejects: int) -> UpdateResult:

@@ -110,8 +110,7 @@ def test_the_window_at_power_on_closes(tmp_path: Path) -> None:
 def test_a_healthy_compass_returns_beside_a_witness_a_few_degrees_off(tmp_path: Path) -> None:
     # The magnetic compass 3° off (a residual deviation, inside the monitor's 5°): compared within half
     # the limit, the healthy gyrocompass never came back.
-    # (From the fail-over on: with the witness 3° off from the start, the 30° jump is followed instead
-    # of failed over — a defect of the dispute, older than this rule, in the session's closing note.)
+    # (The deviation from the fail-over on; a witness 3° off from the start is tests/test_sensor_cross_checks.py's.)
     rig = engaged_rig(tmp_path, extra=TWO_COMPASSES)
     supervisor = rig.daemon.supervisor
     jump, deviation = {"deg": 30.0}, {"deg": 0.0}

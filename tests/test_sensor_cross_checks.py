@@ -195,3 +195,21 @@ def test_a_healthy_witness_rejected_alike_with_the_steering_card_is_not_failed(t
     assert ("heading_source_failure", "gyrocompass") not in raised, raised
     assert rig.status("gyrocompass").healthy
     assert rig.daemon.supervisor.selected == "magnetic"
+
+
+def test_a_jump_is_failed_over_beside_a_witness_a_few_degrees_off(tmp_path: Path) -> None:
+    # The magnetic compass 3° off (a residual deviation): heard in the dispute, it was rejected too
+    # (a ship's R is tight), so after 10 rejects the estimator re-acquired the 30° jump and steered by
+    # it. A witness rejected by less than a third of the jump's innovation now blocks the re-acquisition.
+    rig = engaged_rig(tmp_path, extra='[sim.magnetic]\nenabled = true\n[daemon]\nheading_sources = ["gyrocompass", "magnetic"]')
+    rig.filters.append(lambda source, value: (value + math.radians(3.0)) % (2 * math.pi)
+                       if source == "magnetic" else value)
+    rig.step(20.0)
+    set_heading = math.degrees(rig.daemon.assembly.loop.set_heading_value)
+    rig.filters.append(lambda source, value: (value + math.radians(30.0)) % (2 * math.pi)
+                       if source == "gyrocompass" else value)
+    rig.step(5.0)
+    assert rig.daemon.supervisor.selected == "magnetic"
+    assert "gyrocompass" not in rig.daemon.assembly.loop.estimator.reacquired
+    rig.step(120.0)
+    assert abs((rig.true_heading_deg() - set_heading + 180.0) % 360.0 - 180.0) < 6.0   # the witness's 3°, not 30°
