@@ -530,7 +530,10 @@ class Daemon:
     def tick(self, now: float, dt: float) -> TickResult:
         loop = self.assembly.loop
         readings = self._drain(now)
+        previous = self.supervisor.selected
         selected = self.supervisor.select(now, loop.estimator.estimate())
+        if previous is not None and selected is not None and selected != previous:
+            loop.estimator.take_next(selected)   # a fail-over or hand-back: the new source is the reference
         # Steer by one heading source, the highest-priority healthy one; the others are watched
         # (heading monitor) but do not pull the estimate — except while the estimator rejects the
         # steering source's readings by a wide margin (a jump): then the other listed healthy ones are heard, so the

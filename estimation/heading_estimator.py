@@ -85,6 +85,7 @@ class HeadingEstimator(KalmanKernel):
         self._last_accepted: dict[Measures, dict[str, float]] = {Measures.HEADING: {}, Measures.RATE: {}}
         # Per source, its latest rejected reading: (time, |innovation|) — a witness's, for re-acquisition.
         self._last_rejected: dict[Measures, dict[str, tuple[float, float]]] = {Measures.HEADING: {}, Measures.RATE: {}}
+        self._take_next: set[str] = set()   # heading sources whose next reading past the gate is re-acquired
         self._noise: dict[str, NoiseScale] = {}
         self._waves: WaveTracker | None = None
         if self.settings.wave_filter and self.settings.wave_adaptation:
@@ -156,6 +157,11 @@ class HeadingEstimator(KalmanKernel):
             row = self._discrete.delayed_row(measures, age)
         var = self._default_var[measures] if reading.std is None else reading.std * reading.std
         run = self._reject_run.get(source)
+        if source in self._take_next and measures is Measures.HEADING:
+            self._take_next.discard(source)
+            y, s = self._innovation(measures, value, var, row)
+            if y * y / s > (self.settings.soft_gate if self.one_gate else self.settings.gate):
+                return self._reacquire(measures, source, value, var, row, 0)
         if run is not None and run[0] >= self.settings.reacquire_after:
             if not (self._other_source_accepted(measures, source, run[1])
                     or self._nearer_witness(measures, source, run[1])):
@@ -304,6 +310,13 @@ class HeadingEstimator(KalmanKernel):
     def _other_source_accepted(self, measures: Measures, source: str, since: float) -> bool:
         return any(t >= since for other, t in self._last_accepted[measures].items() if other != source)
 
+    def take_next(self, source: str) -> None:
+        """The steering heading source has changed to `source` (a fail-over, a hand-back): its next
+        reading is taken even if it lies past the gate (re-acquired), as the new reference. Else a
+        compass given the helm back 3° from the one that steered meanwhile (a residual deviation) is
+        rejected against the estimate that followed the other, disputed, and gated out again."""
+        self._take_next.add(source)
+
     def _nearer_witness(self, measures: Measures, source: str, since: float) -> bool:
         """Another source of the quantity was rejected during this source's run, but by less than
         WITNESS_RATIO of this source's latest innovation: it backs the estimate against the jump (a
@@ -338,8 +351,12 @@ class HeadingEstimator(KalmanKernel):
         # Warn on the first re-acquisition and then at powers of ten: a source that keeps
         # jumping must not flood the log (the count is in `reacquired` for alarms/telemetry).
         level = logging.WARNING if math.log10(count).is_integer() else logging.DEBUG
-        logger.log(level, "%s: re-acquired %s after %d consecutive rejects (innovation %.4g; %d re-acquisitions so far)",
-                   source, measures.value, rejects, y, count)
+        if rejects == 0:
+            logger.log(level, "%s: taken as the new steering source's %s (innovation %.4g; %d re-acquisitions so far)",
+                       source, measures.value, y, count)
+        else:
+            logger.log(level, "%s: re-acquired %s after %d consecutive rejects (innovation %.4g; %d re-acquisitions so far)",
+                       source, measures.value, rejects, y, count)
         return UpdateResult(accepted=True, innovation=y, nis=y * y / s_var, reacquired=True)
 
     def _reset_covariance(self, index: int, var: float) -> None:

@@ -120,14 +120,13 @@ def test_a_healthy_compass_returns_beside_a_witness_a_few_degrees_off(tmp_path: 
     rig.step(10.0)
     assert supervisor.selected == "magnetic"
     jump["deg"], deviation["deg"] = 0.0, 3.0
-    steered = 0
-    for _ in range(int((READMIT_HOLD_S + 40.0) / 0.1)):
-        rig.step(0.1)
-        steered += supervisor.selected == "gyrocompass"
-    # Given the helm back. (On this ship it is gated out again soon after: the estimate had followed
-    # the witness 3° off, and the gyrocompass's readings are rejected against it — a hand-back the
-    # estimator does not re-acquire, older than this rule, in the session's closing note.)
-    assert steered > 0
+    rig.step(READMIT_HOLD_S + 40.0)
+    assert supervisor.selected == "gyrocompass"
+    # And it keeps the helm: the estimate had followed the witness 3° off, and the hand-back takes the
+    # gyrocompass's next reading as the reference (HeadingEstimator.take_next); before, its readings
+    # were rejected against the estimate, disputed, and it was gated out again 5 s later.
+    rig.step(60.0)
+    assert supervisor.selected == "gyrocompass" and rig.status("gyrocompass").healthy
 
 
 def test_the_card_lag_is_taken_out_of_a_turn() -> None:
