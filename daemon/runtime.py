@@ -532,8 +532,11 @@ class Daemon:
         readings = self._drain(now)
         previous = self.supervisor.selected
         selected = self.supervisor.select(now, loop.estimator.estimate())
-        if previous is not None and selected is not None and selected != previous:
-            loop.estimator.take_next(selected)   # a fail-over or hand-back: the new source is the reference
+        if selected != previous:
+            # A fail-over or hand-back: the new source's next reading is the reference, if it lies within
+            # the heading monitor's limit of the estimate (a change through no source at all: none).
+            loop.estimator.take_next(selected if previous is not None else None,
+                                     self.supervisor.alarms.limits.heading_monitor_limit)
         # Steer by one heading source, the highest-priority healthy one; the others are watched
         # (heading monitor) but do not pull the estimate — except while the estimator rejects the
         # steering source's readings by a wide margin (a jump): then the other listed healthy ones are heard, so the

@@ -85,7 +85,9 @@ class HeadingEstimator(KalmanKernel):
         self._last_accepted: dict[Measures, dict[str, float]] = {Measures.HEADING: {}, Measures.RATE: {}}
         # Per source, its latest rejected reading: (time, |innovation|) — a witness's, for re-acquisition.
         self._last_rejected: dict[Measures, dict[str, tuple[float, float]]] = {Measures.HEADING: {}, Measures.RATE: {}}
-        self._take_next: set[str] = set()   # heading sources whose next reading past the gate is re-acquired
+        # (source, bound rad): the new steering source, whose next reading past the gate but within
+        # the bound is taken as the reference (`take_next`); None: none pending.
+        self._take_next: tuple[str, float] | None = None
         self._noise: dict[str, NoiseScale] = {}
         self._waves: WaveTracker | None = None
         if self.settings.wave_filter and self.settings.wave_adaptation:
@@ -125,6 +127,7 @@ class HeadingEstimator(KalmanKernel):
                            dt, self.settings.max_prediction_gap)
             self._x = self._P = self._pht = self._time = None
             self._reject_run.clear()
+            self._take_next = None
             return
         self._propagate(self._discrete.step(dt))
         self._time = time
@@ -157,10 +160,12 @@ class HeadingEstimator(KalmanKernel):
             row = self._discrete.delayed_row(measures, age)
         var = self._default_var[measures] if reading.std is None else reading.std * reading.std
         run = self._reject_run.get(source)
-        if source in self._take_next and measures is Measures.HEADING:
-            self._take_next.discard(source)
-            y, s = self._innovation(measures, value, var, row)
-            if y * y / s > (self.settings.soft_gate if self.one_gate else self.settings.gate):
+        take = self._take_next
+        if take is not None and measures is Measures.HEADING and source == take[0]:
+            self._take_next = None
+            noise = self._noise_scale(source)
+            y, s = self._innovation(measures, value, var if noise is None else var * noise.scale, row)
+            if y * y / s > (self.settings.soft_gate if self.one_gate else self.settings.gate) and abs(y) <= take[1]:
                 return self._reacquire(measures, source, value, var, row, 0)
         if run is not None and run[0] >= self.settings.reacquire_after:
             if not (self._other_source_accepted(measures, source, run[1])
@@ -310,12 +315,14 @@ class HeadingEstimator(KalmanKernel):
     def _other_source_accepted(self, measures: Measures, source: str, since: float) -> bool:
         return any(t >= since for other, t in self._last_accepted[measures].items() if other != source)
 
-    def take_next(self, source: str) -> None:
+    def take_next(self, source: str | None, within: float = math.inf) -> None:
         """The steering heading source has changed to `source` (a fail-over, a hand-back): its next
-        reading is taken even if it lies past the gate (re-acquired), as the new reference. Else a
-        compass given the helm back 3° from the one that steered meanwhile (a residual deviation) is
-        rejected against the estimate that followed the other, disputed, and gated out again."""
-        self._take_next.add(source)
+        reading is taken as the new reference (re-acquired) if it lies past the gate but no further
+        than `within` (rad; the heading monitor's limit: one spike must not become the reference).
+        Else a compass given the helm back 3° from the one that steered meanwhile (a residual
+        deviation) is rejected against the estimate that followed the other, disputed, and gated out
+        again. Only the latest call counts; None cancels (no steering source, or a change through none)."""
+        self._take_next = None if source is None else (source, within)
 
     def _nearer_witness(self, measures: Measures, source: str, since: float) -> bool:
         """Another source of the quantity was rejected during this source's run, but by less than

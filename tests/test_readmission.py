@@ -147,3 +147,36 @@ def test_a_hold_needs_a_filter() -> None:
     with pytest.raises(ConfigError, match="readmit_hold_s > 0 needs readmit_filter_s > 0"):
         parse_config({"vessel": "mariner", "alarms": {"readmit_filter_s": 0.0}})
     assert parse_config({"vessel": "mariner", "alarms": {"readmit_filter_s": 0.0, "readmit_hold_s": 0.0}})
+
+
+def _settled_estimator():
+    from minorsky.estimation import HeadingEstimator, NomotoModel
+    from minorsky.estimation.readings import Measures, Reading
+
+    estimator = HeadingEstimator(NomotoModel(K=0.185, T=107.3))
+    estimator.one_gate = True
+    for k in range(400):   # 20 s on 0°, still
+        t = 0.05 * k
+        estimator.update(Reading("gyrocompass", Measures.HEADING, 0.0, t))
+        estimator.update(Reading("rate_gyro", Measures.RATE, 0.0, t))
+    return estimator, Measures, Reading
+
+
+def test_the_new_steering_source_is_taken_once_within_the_bound() -> None:
+    # HeadingEstimator.take_next: only the latest call counts, None cancels, and a reading further off
+    # than the bound (a spike at the hand-back) is judged by the gate as any other.
+    estimator, Measures, Reading = _settled_estimator()
+    bound = math.radians(5.0)
+    estimator.take_next("magnetic", bound)
+    estimator.take_next("gyrocompass", bound)        # the latest call counts
+    assert not estimator.update(Reading("magnetic", Measures.HEADING, math.radians(3.0), 20.0)).accepted
+    estimator.take_next("magnetic", bound)
+    estimator.take_next(None)                        # cancelled
+    assert not estimator.update(Reading("magnetic", Measures.HEADING, math.radians(3.0), 20.05)).accepted
+    estimator.take_next("magnetic", bound)
+    assert not estimator.update(Reading("magnetic", Measures.HEADING, math.radians(20.0), 20.1)).accepted
+    assert not estimator.update(Reading("magnetic", Measures.HEADING, math.radians(3.0), 20.15)).accepted  # once
+    estimator.take_next("magnetic", bound)
+    taken = estimator.update(Reading("magnetic", Measures.HEADING, math.radians(3.0), 20.2))
+    assert taken.accepted and taken.reacquired
+    assert math.degrees(estimator.estimate().heading) == pytest.approx(3.0, abs=0.3)
