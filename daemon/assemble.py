@@ -152,11 +152,15 @@ def error_filters_within_lags(config: Config, profile: VesselProfile, plain: Gai
     of them; if no share does, none and `plain` (the gains as designed, with the rate-lag
     compensation). The filters add lag to the heading path: with T1 = 1 s and T2 = 0.5 s the fast
     boat's loop fails the check past 30 % of them, which the design without lags cannot know."""
-    filters = error_filters(config, profile)
+    if config.control.gains is not None or config.control.design != "lqr":
+        return (0.0, 0.0), plain
+    with _designing(config, profile):
+        design = lqr_design(config, profile)
+    filters = design.error_filters
     if filters == (0.0, 0.0):
         return filters, plain
     # Re-balanced before the T2 compensation, as designed gains always are (p += n·T2 on the flown n).
-    gains = rate_lag_compensated(rebalanced(design_gains(config, profile)), config.lags.rate_s)
+    gains = rate_lag_compensated(rebalanced(design.gains), config.lags.rate_s)
     A, B = minorsky_form(profile)
     configured = lags(config)
     checked = [configured]
@@ -181,12 +185,6 @@ def error_filters_within_lags(config: Config, profile: VesselProfile, plain: Gai
                 "lag, lags.magnetic_card_s) the loop fails the stability check with any share of them; the plain "
                 "design's gains fly")
     return (0.0, 0.0), plain
-
-
-def design_gains(config: Config, profile: VesselProfile) -> Gains:
-    """The 'lqr' design's plain gains (before any rate-lag compensation)."""
-    with _designing(config, profile):
-        return lqr_design(config, profile).gains
 
 
 def error_filters(config: Config, profile: VesselProfile) -> tuple[float, float]:

@@ -184,10 +184,7 @@ class SecondClassController(_RudderLaw):
     @property
     def rate_filter_now(self) -> float:
         """The filter's time constant at this moment (s): `rate_filter`, or less while it fades in."""
-        fade_in = self.rate_filter_fade_in
-        if fade_in > 0.0 and self._since_reset < fade_in:
-            return self.rate_filter * self._since_reset / fade_in
-        return self.rate_filter
+        return self._faded(self.rate_filter)
 
     @property
     def error_filters_now(self) -> tuple[float, float]:
