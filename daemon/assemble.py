@@ -7,6 +7,7 @@ import math
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 
+from minorsky.daemon.card_lag import CardLagCompensation
 from minorsky.daemon.config import WAVE_YAW_MAX_DEG, Config, ConfigError, VesselProfile
 from minorsky.daemon.controller import FirstClassController, Gains, SecondClassController
 from minorsky.daemon.course_change import (
@@ -148,7 +149,7 @@ ERROR_FILTER_SHORTENING = 0.1   # the share the error filters are shortened by, 
 def error_filters_within_lags(config: Config, profile: VesselProfile, plain: Gains) -> tuple[tuple[float, float], Gains]:
     """The error filters flown and the gains that go with them: the designed filters, shortened (in
     steps of a tenth) until the loop with the configured transmission lags (T1 at least a listed
-    magnetic compass's card lag) and the re-balanced gains passes the stability check at every share
+    magnetic compass's card lag, unless it is compensated) and the re-balanced gains passes the stability check at every share
     of them; if no share does, none and `plain` (the gains as designed, with the rate-lag
     compensation). The filters add lag to the heading path: with T1 = 1 s and T2 = 0.5 s the fast
     boat's loop fails the check past 30 % of them, which the design without lags cannot know."""
@@ -164,10 +165,15 @@ def error_filters_within_lags(config: Config, profile: VesselProfile, plain: Gai
     A, B = minorsky_form(profile)
     configured = lags(config)
     checked = [configured]
-    if "magnetic" in config.daemon.heading_sources and config.lags.magnetic_card_s > configured.heading:
+    if card_lag_compensation(config) is None and "magnetic" in config.daemon.heading_sources \
+            and config.lags.magnetic_card_s > configured.heading:
         # The card's damping delays the heading like T1 while it steers (a fail-over may hand it the
         # helm): on the fast boat with the 2 s card the filtered loop swung by ±16° after a fail-over.
+        # Compensated, the card is no lag while the gyro is trusted, and the law holds the filters
+        # while it steers without one (ControlInput.heading_lagged).
         checked.append(Lags(config.lags.magnetic_card_s, configured.rate, configured.accel))
+    why = "the configured transmission lags" + (
+        " and the listed magnetic compass's card lag (lags.magnetic_card_s, uncompensated)" if len(checked) > 1 else "")
     steps = round(1.0 / ERROR_FILTER_SHORTENING)
     for k in range(steps, 0, -1):
         share = k / steps
@@ -178,12 +184,10 @@ def error_filters_within_lags(config: Config, profile: VesselProfile, plain: Gai
         except UnstableGainsError:
             continue
         if k < steps:
-            log.warning("error filters shortened to %.0f%% (α %.3g s, α' %.3g s) for the configured transmission lags "
-                        "(and a listed magnetic compass's card lag, lags.magnetic_card_s)", 100 * share, *trial)
+            log.warning("error filters shortened to %.0f%% (α %.3g s, α' %.3g s) for %s", 100 * share, *trial, why)
         return trial, gains
-    log.warning("no error filters: with the configured transmission lags (and a listed magnetic compass's card "
-                "lag, lags.magnetic_card_s) the loop fails the stability check with any share of them; the plain "
-                "design's gains fly")
+    log.warning("no error filters: with %s the loop fails the stability check with any share of them; the plain "
+                "design's gains fly", why)
     return (0.0, 0.0), plain
 
 
@@ -433,7 +437,20 @@ def reading_mapper(config: Config) -> ReadingMapper:
         ),
         latency={"gyrocompass": heading_latency(config)},
         noise=source_noise(config),
+        card=card_lag_compensation(config),
     )
+
+
+def card_lag_compensation(config: Config) -> CardLagCompensation | None:
+    """The magnetic card's lag taken out with the rate gyro, when a magnetic compass is listed and its
+    card has a lag (lags.magnetic_card_s) — "auto": when it is the only heading source
+    (lags.magnetic_card_compensation)."""
+    lags_, sources = config.lags, config.daemon.heading_sources
+    mode = lags_.magnetic_card_compensation
+    wanted = mode == "on" or (mode == "auto" and sources == ["magnetic"])
+    if not (wanted and lags_.magnetic_card_s > 0.0 and "magnetic" in sources):
+        return None
+    return CardLagCompensation(lags_.magnetic_card_s, config.daemon.rate_timeout_s)
 
 
 def source_noise(config: Config) -> dict[str, float]:

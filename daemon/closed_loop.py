@@ -82,6 +82,7 @@ class ClosedLoop:
         self.ordered_angle: float | None = None
         self._pending_heading: tuple[float, str | None] | None = None
         self.set_heading_value: float | None = None  # the commanded course, once engaged
+        self.heading_source: str | None = None      # of the latest heading reading the estimator was given
 
     def engage(self, heading: float | None = None) -> None:
         """AUTO: the present heading (given, or the next estimate's) becomes the set heading."""
@@ -131,6 +132,8 @@ class ClosedLoop:
             updates.append((reading, self.estimator.update(reading)))
             if reading.measures is Measures.RUDDER_ANGLE:
                 self.rudder_angle = reading.value
+            elif reading.measures is Measures.HEADING:
+                self.heading_source = reading.source
         self.estimator.predict(now)
         estimate = self.estimator.estimate()
         if estimate is None or not self.engaged:
@@ -158,6 +161,7 @@ class ClosedLoop:
             feedforward_rate=feedforward_rate,
             feedforward_angle=feedforward_angle,
             wave_yaw_std=estimate.wave_yaw_std,
+            heading_lagged=self.heading_source == "magnetic" and self.mapper.card_uncompensated(now),
         )
         order = self.controller.step(control_input, dt)
         plant_order = order.rate if self.steering == "rate" else order.angle

@@ -169,6 +169,13 @@ class LagsSection(_Strict):
         "among the heading sources, the error filters of a quick hull are shortened for it as for a heading lag "
         "T1 (the larger of the two); 0: a card without lag"
     )
+    magnetic_card_compensation: Literal["off", "auto", "on"] = Field(
+        "off", description="take the card's lag (magnetic_card_s) out of the magnetic heading with the rate gyro: "
+        "heading + τ × the gyro's rate through the same lag (12 m boat steering by a 2 s card, SS4: J −60 %, rudder "
+        "travel −70 %); the error filters then fly beside the magnetic compass and are held while it steers without a "
+        "trusted gyro. auto: when it is the only heading source; on: also beside a gyrocompass. Off by default: with "
+        "it a gyro stuck at a large rate took the boat further off course before it was found (docs/steering-benchmark.md)"
+    )
 
 
 WAVE_YAW_MAX_DEG = 20.0  # the top of the range wave_yaw_tracking learns in (assemble.estimator)

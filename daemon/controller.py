@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from minorsky.daemon.sea_state import SeaStateSchedule
 
@@ -60,6 +60,9 @@ class ControlInput:
     feedforward_rate: float = 0.0   # rad/s, added to the second-class rate order
     feedforward_angle: float = 0.0  # rad, added to the first-class angle order
     wave_yaw_std: float | None = None  # rad, the wave model's σ_w (the sea-state schedule's input)
+    # The heading comes through a lag the error filters were not checked with (a magnetic card whose
+    # compensation is out: no trusted rate gyro): the second class holds its error filters meanwhile.
+    heading_lagged: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,7 +147,8 @@ class SecondClassController(_RudderLaw):
     """
 
     __slots__ = ("rate_filter", "rate_filter_fade_in", "error_filters", "error_filter_full_sea", "schedule",
-                 "sea_level", "_filtered", "_since_reset", "_scheduled_for", "_filtered_error", "_sea_share")
+                 "sea_level", "_filtered", "_since_reset", "_scheduled_for", "_filtered_error", "_sea_share",
+                 "_held")
 
     def __init__(self, gains: Gains, max_angle: float, max_rate: float,
                  tracking_band: float | None = None, rate_filter: float = 0.0,
@@ -159,6 +163,7 @@ class SecondClassController(_RudderLaw):
         # (a calm sea leaks little wave yaw into α̂); 0: always whole.
         self.error_filter_full_sea = error_filter_full_sea
         self._sea_share = 1.0
+        self._held = False   # the error filters held (ControlInput.heading_lagged)
         self._filtered_error: tuple[float, float] | None = None
         if schedule is not None and schedule.gains[schedule.design_level] != gains:
             raise ValueError(f"a sea-state schedule starts from the controller's gains, got "
@@ -189,8 +194,8 @@ class SecondClassController(_RudderLaw):
     @property
     def error_filters_now(self) -> tuple[float, float]:
         """The α and α' filters' time constants at this moment (s): less while they fade in, and
-        in a sea calmer than `error_filter_full_sea`."""
-        share = self._sea_share
+        in a sea calmer than `error_filter_full_sea`; none while held (ControlInput.heading_lagged)."""
+        share = 0.0 if self._held else self._sea_share
         return self._faded(self.error_filters[0] * share), self._faded(self.error_filters[1] * share)
 
     def _faded(self, tau: float) -> float:
@@ -210,8 +215,7 @@ class SecondClassController(_RudderLaw):
             if tau_rate > 0.0:
                 rate = rate + math.exp(-dt / tau_rate) * (previous[1] - rate)
         self._filtered_error = (alpha, rate)
-        return ControlInput(alpha, rate, inp.heading_error_accel, inp.rudder_angle, inp.feedforward_rate,
-                            inp.feedforward_angle, inp.wave_yaw_std)
+        return replace(inp, heading_error=alpha, heading_error_rate=rate)
 
     @property
     def horizon_factor(self) -> float:
@@ -240,6 +244,7 @@ class SecondClassController(_RudderLaw):
             full = self.error_filter_full_sea
             if full > 0.0 and sigma is not None:
                 self._sea_share = min(1.0, sigma / full)
+            self._held = inp.heading_lagged
             inp = self._filter_error(inp, dt)
         m_term, n_term, p_term = self._terms(inp, dt)
         if self.rate_filter > 0.0:

@@ -476,6 +476,11 @@ class Daemon:
         fresh.loop.estimator = old.loop.estimator
         fresh.loop.rudder_angle = old.loop.rudder_angle
         fresh.loop.ordered_angle = old.loop.ordered_angle
+        fresh.loop.heading_source = old.loop.heading_source
+        old_card, new_card = old.mapper.card, fresh.mapper.card
+        if old_card is not None and new_card is not None and old_card.time_constant == new_card.time_constant:
+            # The card's lagged rate carries on: started afresh, the magnetic heading would jump by τ·L(r).
+            fresh.mapper.card = old_card   # fresh.loop.mapper is the same mapper
         self.assembly = fresh
         # Source health and active alarms carry on; new alarm limits apply from now.
         self.supervisor.alarms.limits = alarm_limits(fresh.config)
@@ -546,6 +551,12 @@ class Daemon:
         # gives α, α', α''.
         supervisor = self.supervisor
         rate_valid = supervisor.rate_valid()
+        card = loop.mapper.card
+        if card is not None:
+            # The card's lag is taken out with the gyro only while its health trusts it (from the next
+            # reading on); the comparisons of a magnetic heading follow what the mapper gave them.
+            card.trust_rate(rate_valid)
+            supervisor.card_compensated = card.active(now)
         disputed = supervisor.disputed(selected)
         healthy = [name for name in supervisor.priorities
                    if name in supervisor.statuses and supervisor.statuses[name].healthy]

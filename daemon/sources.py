@@ -12,6 +12,7 @@ import logging
 import math
 from dataclasses import dataclass
 
+from minorsky.daemon.card_lag import CardLagCompensation
 from minorsky.estimation.angles import wrap_2pi
 from minorsky.estimation.readings import Measures, Reading
 
@@ -61,8 +62,10 @@ class ReadingMapper:
     """Turns one tick's `readings()` dict into `Reading`s stamped with the tick time."""
 
     def __init__(self, compass: CompassCorrection | None = None, noise: dict[str, float] | None = None,
-                 latency: dict[str, float] | None = None) -> None:
+                 latency: dict[str, float] | None = None, card: CardLagCompensation | None = None) -> None:
         self.compass = compass or CompassCorrection()
+        # The magnetic compass's card lag taken out with the rate gyro (None: the card as it reads).
+        self.card = card
         self.noise = noise or {}
         # Known transmission lag per source (s): a reading is stamped when it was true, not when it
         # arrived, so the estimator back-dates it (seed §9: a lag left uncompensated costs damping).
@@ -92,9 +95,18 @@ class ReadingMapper:
             return None
         if measures is Measures.HEADING:
             value = wrap_2pi(value)  # 360° is 0°
+        valid_at = time - self.latency.get(source, 0.0)
         if source == "magnetic":
             value = self.compass.true_heading(value)
-        return Reading(source, measures, value, time - self.latency.get(source, 0.0), self.noise.get(source))
+            if self.card is not None:
+                value = self.card.heading(value, valid_at)
+        elif source == "rate_gyro" and self.card is not None:
+            self.card.rate(value, valid_at)
+        return Reading(source, measures, value, valid_at, self.noise.get(source))
+
+    def card_uncompensated(self, now: float) -> bool:
+        """A card-lag compensation is configured and out now (no trusted rate gyro)."""
+        return self.card is not None and not self.card.active(now)
 
     def readings(self, raw: dict[str, float], time: float) -> list[Reading]:
         mapped: list[Reading] = []

@@ -141,6 +141,9 @@ class Supervisor:
         self.readmit_filter = a.readmit_filter_s
         self.readmit_hold = a.readmit_hold_s
         self.card_lag = config.lags.magnetic_card_s
+        # The magnetic headings come with the card's lag taken out (daemon/card_lag.py; the runtime sets
+        # it each tick): the other side of a pair is then compared as it reads.
+        self.card_compensated = False
         self._startup_time = a.startup_time_s       # read once: a reload must not reopen the window
         self._first_heard: dict[str, float] = {}    # when each heading source first gave a heading
 
@@ -294,7 +297,8 @@ class Supervisor:
             if comparison is None or comparison.against != steering:
                 comparison = _Readmission(steering)
                 self._readmission[name] = comparison
-            filtered = comparison.step(now, name, steering, self.headings, self.card_lag, self.readmit_filter)
+            filtered = comparison.step(now, name, steering, self.headings,
+                                       0.0 if self.card_compensated else self.card_lag, self.readmit_filter)
             if abs(filtered) < limit:
                 comparison.since = now if comparison.since is None else comparison.since
             else:

@@ -201,25 +201,39 @@ def test_check_and_sim_take_the_filters_as_flown(config_dir, capsys: pytest.Capt
     assert main(["sim", "--config", str(path), "--no-progress", "--duration", "10"]) == 0
 
 
-def test_a_listed_magnetic_compass_counts_its_card_lag(caplog: pytest.LogCaptureFixture) -> None:
+def test_a_listed_magnetic_compass_counts_its_card_lag_unless_compensated(caplog: pytest.LogCaptureFixture) -> None:
     # The 2 s card of a magnetic compass delays the heading like T1 while it steers: the filtered loop
-    # swung by ±16° after a fail-over to it (fast boat, SS4). The lagged loop fails every share, so
-    # none is flown; a card without lag (0 s) leaves them whole.
+    # swung by ±16° after a fail-over to it (fast boat, SS4). Uncompensated, the lagged loop fails every
+    # share, so none is flown; a card without lag (0 s) leaves them whole. Compensated with the rate
+    # gyro (daemon/card_lag.py) the card is no lag, and the law holds the filters while it steers
+    # without a trusted gyro (tests/test_card_lag.py): whole.
     profile = load_vessel(VESSELS / "fast_boat.toml")
 
-    def flown(card_s: float, sources: list[str]) -> tuple[float, float]:
-        config = parse_config({"vessel": "fast_boat", "lags": {"magnetic_card_s": card_s},
+    def flown(card_s: float, sources: list[str], compensated: bool = False) -> tuple[float, float]:
+        config = parse_config({"vessel": "fast_boat",
+                               "lags": {"magnetic_card_s": card_s,
+                                        "magnetic_card_compensation": "on" if compensated else "off"},
                                "daemon": {"heading_sources": sources}, "estimator": {"wave_frequency_rad_s": 1.72}})
         return assemble.controller(config, profile, "second").error_filters
 
     whole = assemble.controller(_config("fast_boat"), profile, "second").error_filters
     with caplog.at_level("WARNING"):
         assert flown(2.0, ["gyrocompass", "magnetic"]) == (0.0, 0.0)
-    assert "no error filters" in caplog.text
+    assert "no error filters" in caplog.text and "card lag (lags.magnetic_card_s, uncompensated)" in caplog.text
     assert flown(0.0, ["gyrocompass", "magnetic"]) == whole
     assert flown(2.0, ["gyrocompass"]) == whole          # no magnetic compass, no card
     shortened = flown(1.0, ["magnetic"])
     assert 0.0 < shortened[0] < whole[0]
+    assert flown(2.0, ["gyrocompass", "magnetic"], compensated=True) == whole
+    assert flown(2.0, ["magnetic"], compensated=True) == whole
+    # "auto" compensates a lone magnetic compass only; "off" (the default) none.
+    def compensation(sources: list[str], mode: str | None) -> object:
+        lags = {} if mode is None else {"magnetic_card_compensation": mode}
+        return assemble.card_lag_compensation(parse_config({"vessel": "fast_boat", "lags": lags,
+                                                            "daemon": {"heading_sources": sources}}))
+
+    assert compensation(["magnetic"], "auto") is not None and compensation(["gyrocompass", "magnetic"], "auto") is None
+    assert compensation(["gyrocompass", "magnetic"], "on") is not None and compensation(["magnetic"], None) is None
 
 
 def test_a_rate_filter_set_by_hand_flies_alone() -> None:
