@@ -551,7 +551,7 @@ class Daemon:
         # gives α, α', α''.
         supervisor = self.supervisor
         rate_valid = supervisor.rate_valid()
-        card = loop.mapper.card
+        card = supervisor.card = loop.mapper.card
         if card is not None:
             # The card's lag is taken out with the gyro only while its health trusts it (from the next
             # reading on); the comparisons of a magnetic heading follow what the mapper gave them.

@@ -15,7 +15,10 @@ from dataclasses import dataclass
 
 from minorsky.daemon.alarms import AlarmEvent, AlarmId, AlarmInputs, AlarmLimits, AlarmMonitor, LowPass
 from minorsky.daemon.closed_loop import TickResult
+from minorsky.daemon.assemble import source_noise
+from minorsky.daemon.card_lag import CardLagCompensation
 from minorsky.daemon.config import Config, VesselProfile
+from minorsky.daemon.gyro_check import GyroTurnCheck, turn_limit
 from minorsky.drivers.base import RawReading
 from minorsky.estimation import HeadingEstimate
 from minorsky.estimation.angles import wrap_pi
@@ -127,6 +130,12 @@ class Supervisor:
         self._gyro_angle = 0.0
         self._gyro_last: tuple[float, float] | None = None
         self._anchors: dict[str, _Anchor] = {}
+        # The gyro's turn against the steering compass's (daemon/gyro_check.py): a stuck or wrong gyro
+        # in seconds, where the frozen check needs frozen_time_s and only sees a bit-identical value.
+        self.gyro_check = GyroTurnCheck()
+        declared = source_noise(config)
+        self._heading_noise = {name: max(math.radians(config.estimator.heading_noise_deg), declared.get(name, 0.0))
+                               for name in self.priorities}
         # The smallest change seen in each heading source's value: its real resolution (a compass
         # giving whole degrees repeats its value through a turn of up to 1°).
         self._configured_resolution = {name: health.resolution for name, health in self.health.items()}
@@ -144,6 +153,7 @@ class Supervisor:
         # The magnetic headings come with the card's lag taken out (daemon/card_lag.py; the runtime sets
         # it each tick): the other side of a pair is then compared as it reads.
         self.card_compensated = False
+        self.card: CardLagCompensation | None = None   # the mapper's, set by the runtime
         self._startup_time = a.startup_time_s       # read once: a reload must not reopen the window
         self._first_heard: dict[str, float] = {}    # when each heading source first gave a heading
 
@@ -153,13 +163,27 @@ class Supervisor:
             health.observe(raw.time, raw.value, raw.valid)
             if raw.source == RATE_SOURCE and raw.valid and math.isfinite(raw.value):
                 self._integrate_gyro(raw, health)
+                self.gyro_check.gyro(raw.time, raw.value, health.timeout)
             elif raw.source != RATE_SOURCE and raw.valid and math.isfinite(raw.value):
                 self._learn_step(raw.source, raw.value)
         if reading is not None:
             if reading.measures is Measures.HEADING:
                 self.headings[reading.source] = reading.value
+                if reading.source == self.selected:
+                    self._check_gyro(reading)
             elif reading.measures is Measures.RUDDER_ANGLE:
                 self.rudder_time = reading.time
+
+    def _check_gyro(self, reading: Reading) -> None:
+        """The steering compass's reading into the gyro's turn check; a magnetic card's as it read
+        (the compensation just added to it taken off again: it is made of the gyro being checked)."""
+        source, heading, card_lag = reading.source, reading.value, 0.0
+        if source == "magnetic":
+            card_lag = self.card_lag
+            if self.card is not None:
+                heading = wrap_pi(heading - self.card.correction)
+        limit = turn_limit(self._heading_noise[source], self.health[source].resolution)
+        self.gyro_check.heading(reading.time, source, heading, limit, card_lag)
 
     def _learn_step(self, source: str, value: float) -> None:
         last = self._last_values.get(source)
@@ -320,6 +344,7 @@ class Supervisor:
         turn_rate = None if estimate is None else abs(estimate.rate)
         turn_accel = None if estimate is None else abs(estimate.rate_rate)
         moved = self._moved(now, estimate)
+        self.health[RATE_SOURCE].disagreeing(now, self.gyro_check.disagrees(now))
         self.statuses = {
             name: health.status(now, turn_accel if name == RATE_SOURCE else turn_rate, moved.get(name, False))
             for name, health in self.health.items()

@@ -1,6 +1,6 @@
 """Per-source health and heading-source selection: pure logic on an injected time.
 
-A source is unhealthy for one of four reasons, checked in this order:
+A source is unhealthy for one of five reasons, checked in this order:
 
 - "timeout": no reading (valid or not) for `timeout` s;
 - "invalid status": the latest reading carried the source's own invalid flag (NMEA status V,
@@ -17,6 +17,9 @@ A source is unhealthy for one of four reasons, checked in this order:
   noise during its present unchanged run), which calls the run frozen once it is `frozen_time`
   long. Once a run is called frozen it stays frozen until the value changes (the ship
   steadying up does not make a stuck compass good again);
+- "disagrees with the compass": (a rate gyro) its turn and the steering compass's have differed
+  past their noise for longer than one compass step could make them (the caller's verdict,
+  `disagreeing`; daemon/gyro_check.py);
 - "gated out repeatedly": the estimator rejected `max_consecutive_rejects` of its readings in a
   row. The default (20) is above the estimator's `reacquire_after` (10): a lone source that
   jumps is re-acquired by the estimator and stays healthy here, one that a second source keeps
@@ -42,7 +45,8 @@ TIMEOUT = "timeout"
 INVALID_STATUS = "invalid status"
 FROZEN_VALUE = "frozen value"
 GATED_OUT = "gated out repeatedly"
-REASONS = (TIMEOUT, INVALID_STATUS, FROZEN_VALUE, GATED_OUT)
+DISAGREES = "disagrees with the compass"
+REASONS = (TIMEOUT, INVALID_STATUS, FROZEN_VALUE, DISAGREES, GATED_OUT)
 
 # Per-quantity defaults: (resolution, frozen_min_rate). Heading: 0.1° (NMEA HDT/THS), and a
 # turn of 0.2°/s (12°/min) is well above r̂'s noise. Rate: 0.1°/min (NMEA ROT), and 0.05°/s².
@@ -103,6 +107,7 @@ class SourceHealth:
         self._rejects = 0
         self._last_innovation: float | None = None  # of the latest compared reading
         self._gated_since: float | None = None     # when the reject run reached the limit
+        self._disagrees_since: float | None = None  # since when the caller says it disagrees (a rate gyro)
         self._last_bad: float | None = None        # latest evidence of a fault (or of not yet proven)
         self._bad_reason = TIMEOUT
         self._last_status: float | None = None
@@ -148,6 +153,16 @@ class SourceHealth:
             self._bad(time, GATED_OUT)
         self._rejects = 0
         self._gated_since = None
+
+    def disagreeing(self, time: float, disagrees: bool) -> None:
+        """The caller's cross-check of this source against another instrument, at `time`."""
+        if disagrees:
+            if self._disagrees_since is None:
+                log.warning("%s: disagrees with the steering compass", self.name)
+                self._disagrees_since = time
+            self._bad(time, DISAGREES)
+        else:
+            self._disagrees_since = None
 
     def update_result(self, time: float, result: UpdateResult) -> None:
         """Feed the estimator's verdict; a reading that was not compared (innovation None) says nothing."""
@@ -201,6 +216,8 @@ class SourceHealth:
             return INVALID_STATUS, self._invalid_since
         if self._is_frozen(time, expected_change_rate, moved):
             return FROZEN_VALUE, time
+        if self._disagrees_since is not None:
+            return DISAGREES, self._disagrees_since
         if self._gated_since is not None:
             return GATED_OUT, self._gated_since
         return None
