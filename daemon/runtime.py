@@ -484,6 +484,7 @@ class Daemon:
         self.assembly = fresh
         # Source health and active alarms carry on; new alarm limits apply from now.
         self.supervisor.alarms.limits = alarm_limits(fresh.config)
+        self.supervisor.card_lag = fresh.config.lags.magnetic_card_s
         if self.mode in (Mode.AUTO, Mode.TRACK) and old.loop.set_heading_value is not None:
             fresh.loop.engage(old.loop.set_heading_value)
         self.timing.period = 1.0 / fresh.config.control.rate_hz

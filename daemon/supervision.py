@@ -182,8 +182,12 @@ class Supervisor:
             card_lag = self.card_lag
             if self.card is not None:
                 heading = wrap_pi(heading - self.card.correction)
-        limit = turn_limit(self._heading_noise[source], self.health[source].resolution)
-        self.gyro_check.heading(reading.time, source, heading, limit, card_lag)
+        health = self.health[source]
+        limit = turn_limit(self._heading_noise[source], health.resolution)
+        # A compass whose value has not changed through the window may be the frozen one: not judged.
+        unchanged = health.unchanged_since
+        moving = unchanged is not None and reading.time - unchanged < self.gyro_check.window
+        self.gyro_check.heading(reading.time, source, heading, limit, card_lag, moving)
 
     def _learn_step(self, source: str, value: float) -> None:
         last = self._last_values.get(source)

@@ -113,8 +113,23 @@ def engaged_fast_boat(directory: Path, sea_state: int, extra: str = "", seed: in
     path = write_config(directory, vessel="fast_boat", sea_state=sea_state, extra=TWO_COMPASSES + extra)
     text = path.read_text().replace("wave_frequency_rad_s = 0.95\n", "").replace("seed = 1\n", f"seed = {seed}\n")
     path.write_text(text, encoding="utf-8")
+    return _engaged(path, 40.0)
+
+
+def engaged_quiet(directory: Path, vessel: str, sea_state: int, extra: str = "") -> Rig:
+    """`vessel` in a seaway with no wind step and no course change (the profile's wave frequency
+    but the Mariner's), engaged (AUTO) 20 s in, 60 s on."""
+    path = write_config(directory, vessel=vessel, sea_state=sea_state, extra=extra)
+    text = path.read_text().replace("seed = 1\n", "seed = 1\nwind_rudder_deg = 0.0\ncourse_change_deg = 0.0\n")
+    if vessel != "mariner":
+        text = text.replace("wave_frequency_rad_s = 0.95\n", "")
+    path.write_text(text, encoding="utf-8")
+    return _engaged(path, 60.0)
+
+
+def _engaged(path: Path, settle: float) -> Rig:
     rig = Rig(path)
     rig.step(20.0)
     assert rig.command(command="engage")["mode"] == "auto"
-    rig.step(40.0)
+    rig.step(settle)
     return rig
