@@ -134,7 +134,11 @@ class Daemon:
         # the steering failure it raises is up (steering_modes.report_rudder_feedback).
         self.rudder_feedback_missing: str | None = None
         self.rudder_feedback_alarm = False
+        # With no valid heading (steering_modes.steer_auto): since when, and what the helm does
+        # (NoHeading: on the rate gyro's dead reckoning, holding the rudder, midships) since when.
         self.no_heading_since: float | None = None
+        self.no_heading_action: str | None = None
+        self.no_heading_action_since: float | None = None
         self.track: RadioTrack | None = None
         self.radio: tuple[float, float] | None = None  # (time, relative bearing) of the latest radio reading
         self.last_result: TickResult | None = None
@@ -527,6 +531,10 @@ class Daemon:
         """A healthy heading source is selected (as of the last tick)."""
         return self.supervisor.selected is not None
 
+    def orders_the_law(self) -> bool:
+        """The gear is given the law's order this tick: a valid heading, or dead reckoning on the rate gyro."""
+        return self.no_heading_since is None or self.no_heading_action == steering_modes.DEAD_RECKONING
+
     def rate_valid(self, now: float | None = None) -> bool:
         return self.supervisor.rate_valid()
 
@@ -581,7 +589,7 @@ class Daemon:
             self._restart_alarm = False
         steering = self.mode in (Mode.AUTO, Mode.TRACK)
         events = self.supervisor.after_tick(now, result, engaged=steering,
-                                            orders_gear=steering and self.no_heading_since is None,
+                                            orders_gear=steering and self.orders_the_law(),
                                             rudder_angle=loop.rudder_angle, tick_duration=self.last_tick_duration,
                                             tick_period=self.timing.period)
         if self.mode in (Mode.AUTO, Mode.TRACK) and any(

@@ -1,9 +1,9 @@
 """What the helm does with the gear each tick, by mode (on the control thread).
 
 AUTO and TRACK order what the law computed (TRACK first lets a fresh radio bearing move the set
-heading); with no valid heading they hold the rudder, then bring it midships. FOLLOW_UP takes the
-rudder to a set angle; NON_FOLLOW_UP jogs it while the jog is renewed. An angle gear is given
-angles, a rate gear rates toward them.
+heading); with no valid heading they steer on the rate gyro's dead reckoning for a while, then
+hold the rudder, then bring it midships. FOLLOW_UP takes the rudder to a set angle; NON_FOLLOW_UP
+jogs it while the jog is renewed. An angle gear is given angles, a rate gear rates toward them.
 """
 
 from __future__ import annotations
@@ -25,6 +25,13 @@ log = logging.getLogger("minorsky.daemon.runtime")  # the same log lines as befo
 TRACK_DEADBAND = math.radians(0.2)  # TRACK: smaller set-heading changes are not worth a new turn
 FOLLOW_UP_TIME_CONSTANT_S = 1.0  # a rate gear in follow-up closes on the set angle this fast
 FEEDBACK_SOURCE = "rudder_feedback"  # the steering-failure alarm's source when a rate gear has no rudder angle
+
+# What the helm does in AUTO/TRACK without a valid heading (Daemon.no_heading_action), in order.
+DEAD_RECKONING = "dead_reckoning"   # the law on the heading the rate gyro dead-reckons
+HOLDING = "holding"                 # no rudder movement ordered
+MIDSHIPS = "midships"               # the rudder taken midships
+NO_HEADING_LOG = {DEAD_RECKONING: "steering on the rate gyro's dead reckoning",
+                  HOLDING: "holding the rudder", MIDSHIPS: "taking the rudder midships"}
 
 
 def steer(daemon: Daemon, now: float, result: TickResult) -> None:
@@ -80,17 +87,41 @@ def steer_auto(daemon: Daemon, now: float, result: TickResult) -> None:
     if daemon.heading_valid() and result.order is not None:
         if daemon.no_heading_since is not None:
             log.warning("heading valid again after %.1f s; steering resumed", now - daemon.no_heading_since)
-            daemon.no_heading_since = None
+            daemon.no_heading_since = daemon.no_heading_action = daemon.no_heading_action_since = None
         order(daemon, result.plant_order)
         return
-    # No valid heading: stop ordering rudder movement; after a while, midships.
     if daemon.no_heading_since is None:
         daemon.no_heading_since = now
-        log.error("no valid heading: holding the rudder")
-    if now - daemon.no_heading_since < daemon.assembly.config.daemon.midships_after_s:
+    action = no_heading_action(daemon, now, result)
+    if action != daemon.no_heading_action:
+        log.error("no valid heading for %.1f s: %s", now - daemon.no_heading_since, NO_HEADING_LOG[action])
+        daemon.no_heading_action, daemon.no_heading_action_since = action, now
+    if action == DEAD_RECKONING:
+        order(daemon, result.plant_order)
+    elif action == HOLDING:
         order(daemon, 0.0 if daemon.gear.steering == "rate" else present_rudder(daemon))
     else:
         order(daemon, towards_angle(daemon, 0.0, now))
+
+
+def no_heading_action(daemon: Daemon, now: float, result: TickResult) -> str:
+    """What the helm does this tick without a valid heading: dead reckoning, holding, midships.
+
+    The estimator goes on integrating the rate gyro (its bias as learned), so the law can hold the
+    set heading on it for a while: a course it was turning through, or the rudder it had on, is not
+    simply kept (held mid-turn, the rudder turns the ship in circles). Once the gyro is unhealthy or
+    its time is up, dead reckoning is over for this outage (a gyro that flickers back is not trusted
+    again until a heading has been seen); the rudder is held, then taken midships."""
+    config = daemon.assembly.config.daemon
+    previous, since = daemon.no_heading_action, daemon.no_heading_action_since
+    if previous in (None, DEAD_RECKONING) and result.order is not None and daemon.rate_valid() \
+            and now - daemon.no_heading_since < config.dead_reckoning_s:
+        return DEAD_RECKONING
+    if previous in (None, DEAD_RECKONING):
+        return HOLDING if config.midships_after_s > 0.0 else MIDSHIPS
+    if previous == HOLDING and since is not None and now - since < config.midships_after_s:
+        return HOLDING
+    return MIDSHIPS
 
 
 def present_rudder(daemon: Daemon) -> float:

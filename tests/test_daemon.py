@@ -271,7 +271,7 @@ def test_sighup_reload_applies_only_a_valid_config(tmp_path: Path, caplog: pytes
 
 
 def test_no_heading_holds_then_midships(tmp_path: Path) -> None:
-    config = write_config(tmp_path, daemon_extra="midships_after_s = 2.0",
+    config = write_config(tmp_path, daemon_extra="midships_after_s = 2.0\ndead_reckoning_s = 0.0",
                           vessel=CONFIG_DIR / "vessels" / "mariner.toml")
     daemon = Daemon(config, notifier=RecordingNotifier())
     orders: list[tuple[float, float]] = []

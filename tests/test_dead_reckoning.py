@@ -1,0 +1,120 @@
+"""With no valid heading the helm steers on the rate gyro's dead reckoning for a while, then holds
+the rudder, then takes it midships (daemon/steering_modes.py). Held mid-turn, the rudder turned the
+ship on: a lone compass lost during a course change left the Mariner 7° short of its course and
+still swinging, the 12 m boat circling. Fake-clock daemon on the simulated vessel."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from minorsky.daemon.steering_modes import DEAD_RECKONING, HOLDING, MIDSHIPS
+from minorsky.estimation.angles import wrap_pi
+
+from fake_clock_rig import Rig, engaged_quiet
+
+
+def _off(rig: Rig, target_deg: float) -> float:
+    """|true low-frequency heading − target|, degrees."""
+    return abs(math.degrees(wrap_pi(math.radians(rig.true_heading_deg() - target_deg))))
+
+
+def _silenced(rig: Rig, source: str) -> None:
+    rig.filters.append(lambda name, value: None if name == source else value)
+
+
+def _turned_then_lost(tmp_path: Path, dead_reckoning_s: float) -> tuple[Rig, float]:
+    """The Mariner ordered 30° to starboard; 10 s into the turn (rudder 3.5° on) its only compass goes quiet."""
+    rig = engaged_quiet(tmp_path, "mariner", 2, extra=f"[daemon]\ndead_reckoning_s = {dead_reckoning_s}\n")
+    target = rig.true_heading_deg() + 30.0
+    assert "error" not in rig.command(command="adjust", degrees=30.0)
+    rig.step(10.0)
+    assert math.degrees(rig.vessel.truth().rudder) > 3.0
+    _silenced(rig, "gyrocompass")
+    rig.step(2.0)
+    assert rig.daemon.no_heading_since is not None
+    return rig, target
+
+
+def test_a_compass_lost_mid_turn_is_steered_through_on_the_rate_gyro(tmp_path: Path) -> None:
+    rig, target = _turned_then_lost(tmp_path, 120.0)
+    worst = 0.0
+    for _ in range(100):
+        rig.step(1.0)
+        assert rig.daemon.no_heading_action == DEAD_RECKONING
+        reference = rig.daemon.last_result.reference
+        worst = max(worst, _off(rig, math.degrees(reference.heading)))
+    assert worst < 1.5       # the ship follows the course change's reference on the gyro alone
+    assert _off(rig, target) < 1.5
+    assert rig.status("rate_gyro").healthy and not rig.status("gyrocompass").healthy
+    assert {"no_heading", "heading_source_failure"} <= set(rig.daemon.supervisor.active())
+    assert rig.command(command="status")["no_heading_action"] == DEAD_RECKONING
+    rig.step(20.0)  # its time is up (120 s): the rudder is held where the law left it
+    assert rig.daemon.no_heading_action == HOLDING
+    held = rig.vessel.truth().rudder
+    rig.step(5.0)
+    assert rig.vessel.truth().rudder == pytest.approx(held, abs=math.radians(0.1))
+    assert _off(rig, target) < 1.5
+
+
+def test_without_dead_reckoning_the_held_rudder_leaves_the_ship_off_course(tmp_path: Path) -> None:
+    # The behaviour before (dead_reckoning_s = 0, and what older recordings replay with).
+    rig, target = _turned_then_lost(tmp_path, 0.0)
+    assert rig.daemon.no_heading_action == HOLDING
+    rig.step(100.0)
+    assert rig.daemon.no_heading_action == MIDSHIPS
+    assert _off(rig, target) > 5.0
+
+
+def test_a_compass_frozen_mid_turn_does_not_leave_a_quick_boat_circling(tmp_path: Path) -> None:
+    # The lone compass of the 12 m boat freezes 3 s into a 30° course change. The gyro finds it
+    # frozen after 10 s; the estimate it pulled meanwhile is a few degrees behind. Holding the
+    # rudder (then midships: the boat carries 1° of weather helm) it swung on at 1–2°/s, 67° past
+    # the set heading 70 s on; dead-reckoned, it settles within the estimate's error.
+    rig = engaged_quiet(tmp_path, "fast_boat", 2)
+    target = rig.true_heading_deg() + 30.0
+    assert "error" not in rig.command(command="adjust", degrees=30.0)
+    rig.step(3.0)
+    frozen: dict[str, float] = {}
+    rig.filters.append(lambda name, value: frozen.setdefault("v", value) if name == "gyrocompass" else value)
+    for _ in range(30):
+        rig.step(1.0)
+        if rig.daemon.no_heading_since is not None:
+            break
+    assert rig.daemon.no_heading_action == DEAD_RECKONING
+    past = 0.0
+    for _ in range(100):
+        rig.step(1.0)
+        assert rig.daemon.no_heading_action == DEAD_RECKONING
+        past = max(past, math.degrees(wrap_pi(math.radians(rig.true_heading_deg() - target))))
+    assert past < 15.0 and _off(rig, target) < 15.0
+
+
+def test_a_rate_gyro_lost_too_ends_dead_reckoning_for_the_outage(tmp_path: Path) -> None:
+    rig, _ = _turned_then_lost(tmp_path, 120.0)
+    assert rig.daemon.no_heading_action == DEAD_RECKONING
+    gyro_quiet = {"on": True}
+    rig.filters.append(lambda name, value: None if name == "rate_gyro" and gyro_quiet["on"] else value)
+    rig.step(2.0)
+    assert rig.daemon.no_heading_action == HOLDING
+    gyro_quiet["on"] = False   # it comes back, and is healthy again ...
+    rig.step(10.0)
+    assert rig.status("rate_gyro").healthy
+    assert rig.daemon.no_heading_action == HOLDING  # ... but is not steered by until a heading is seen
+    rig.step(25.0)  # midships_after_s (30 s) after the hold began
+    assert rig.daemon.no_heading_action == MIDSHIPS
+
+
+def test_a_heading_back_during_dead_reckoning_resumes_steering(tmp_path: Path) -> None:
+    rig = engaged_quiet(tmp_path, "mariner", 2)
+    quiet = {"on": True}
+    rig.filters.append(lambda name, value: None if name == "gyrocompass" and quiet["on"] else value)
+    rig.step(5.0)
+    assert rig.daemon.no_heading_action == DEAD_RECKONING
+    quiet["on"] = False
+    rig.step(10.0)  # healthy again after its recovery time (5 s)
+    assert rig.daemon.no_heading_since is None and rig.daemon.no_heading_action is None
+    status = rig.command(command="status")
+    assert status["no_heading"] is False and status["no_heading_action"] is None
