@@ -23,6 +23,7 @@ from minorsky.daemon.backends import make_drivers
 from minorsky.daemon.closed_loop import ClosedLoop, TickResult
 from minorsky.daemon.commands import CommandServer, PendingCommand
 from minorsky.daemon.config import Config, ConfigError, VesselProfile, load_config, load_vessel, vessel_path
+from minorsky.daemon.estimator_history import EstimatorHistory
 from minorsky.daemon.notify import SystemdNotifier
 from minorsky.daemon.persistence import clear_running, load_learned, mark_running, previous_run, save_learned
 from minorsky.daemon.recorder import FlightRecorder
@@ -35,6 +36,7 @@ from minorsky.daemon.timing import LoopTiming
 from minorsky.drivers.nmea0183.output import AlarmState, NmeaOutput, autopilot_sentences
 from minorsky.daemon.track import RadioTrack
 from minorsky.drivers.base import RawReading
+from minorsky.estimation.health import FROZEN_VALUE
 from minorsky.estimation.readings import Measures, Reading
 
 log = logging.getLogger(__name__)
@@ -147,6 +149,7 @@ class Daemon:
         self._restart_alarm = False   # the previous run's unclean end is alarmed (_report_previous_run)
         config = self.assembly.config
         self.supervisor = Supervisor(config, self.assembly.profile)
+        self.estimator_history = EstimatorHistory.for_frozen_time(config.alarms.frozen_time_s)
         self.last_tick_duration: float | None = None
         self.last_tick_end = self.clock()
         self._stall_watch: threading.Thread | None = None
@@ -531,6 +534,17 @@ class Daemon:
         """A healthy heading source is selected (as of the last tick)."""
         return self.supervisor.selected is not None
 
+    def _take_back_a_frozen_compass(self, lost: str, now: float) -> None:
+        """The last heading source is lost for a frozen value: the estimate it pulled meanwhile is
+        taken back to before the frozen run (daemon/estimator_history.py), for the dead reckoning."""
+        status = self.supervisor.statuses.get(lost)
+        since = self.supervisor.health[lost].unchanged_since
+        if status is None or status.reason != FROZEN_VALUE or since is None:
+            return  # silent, flagged invalid or gated out: its readings did not reach the estimate
+        if self.assembly.config.daemon.dead_reckoning_s <= 0.0:
+            return  # no dead reckoning to steer by it (and recordings from before both replay as made)
+        self.estimator_history.rewind(self.assembly.loop.estimator, since, now)
+
     def orders_the_law(self) -> bool:
         """The gear is given the law's order this tick: a valid heading, or dead reckoning on the rate gyro."""
         return self.no_heading_since is None or self.no_heading_action == steering_modes.DEAD_RECKONING
@@ -551,6 +565,8 @@ class Daemon:
             # the heading monitor's limit of the estimate (a change through no source at all: none).
             loop.estimator.take_next(selected if previous is not None else None,
                                      self.supervisor.alarms.limits.heading_monitor_limit)
+            if selected is None and previous is not None:
+                self._take_back_a_frozen_compass(previous, now)
         # Steer by one heading source, the highest-priority healthy one; the others are watched
         # (heading monitor) but do not pull the estimate — except while the estimator rejects the
         # steering source's readings by a wide margin (a jump): then the other listed healthy ones are heard, so the
@@ -581,6 +597,7 @@ class Daemon:
                         or (disputed and r.source in supervisor.priorities and supervisor.statuses[r.source].healthy))
                     and (r.measures is not Measures.RATE or rate_valid)]
         result = loop.tick_readings(now, dt, readings)
+        self.estimator_history.record(now, loop.estimator, readings)
         self.last_result = result
         steering_modes.steer(self, now, result)
         if (self._restart_alarm and self.mode is not Mode.STANDBY

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -57,6 +57,17 @@ WITNESS_RATIO = 1.0 / 3.0   # a witness rejected by less than this share of the 
 
 _INPUT_RESULT = UpdateResult(accepted=True, innovation=None, nis=None)
 _NOT_USED = UpdateResult(accepted=False, innovation=None, nis=None)
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorCheckpoint:
+    """The filter's state at `time` (copies), to go back to: `HeadingEstimator.restore`."""
+
+    time: float
+    state: np.ndarray
+    covariance: np.ndarray
+    rudder: float | None
+    rudder_var: float
 
 
 class HeadingEstimator(KalmanKernel):
@@ -132,8 +143,23 @@ class HeadingEstimator(KalmanKernel):
         self._propagate(self._discrete.step(dt))
         self._time = time
 
-    def update(self, reading: Reading) -> UpdateResult:
-        """Predict to reading.time, then use the reading (see the module docstring)."""
+    def checkpoint(self) -> EstimatorCheckpoint | None:
+        """The state as it is now (None before initialisation). Learned noise and sea are not in it."""
+        if self._x is None or self._P is None or self._time is None:
+            return None
+        return EstimatorCheckpoint(self._time, self._x.copy(), self._P.copy(), self._rudder, self._rudder_var)
+
+    def restore(self, checkpoint: EstimatorCheckpoint) -> None:
+        """Go back to a checkpoint's state; readings since must be given again (`update(..., learn=False)`)."""
+        self._x, self._P = checkpoint.state.copy(), checkpoint.covariance.copy()
+        self._time, self._pht = checkpoint.time, None
+        self._rudder, self._rudder_var = checkpoint.rudder, checkpoint.rudder_var
+
+    def update(self, reading: Reading, *, learn: bool = True) -> UpdateResult:
+        """Predict to reading.time, then use the reading (see the module docstring).
+
+        learn=False: a reading given again after `restore` — the noise and wave adaptation have
+        already learned from it and do not count it twice."""
         measures = reading.measures
         value = reading.value
         if not math.isfinite(value):
@@ -176,7 +202,7 @@ class HeadingEstimator(KalmanKernel):
         if noise is not None:
             var = nominal * noise.scale
         y, s = self._innovation(measures, value, var, row)
-        if noise is not None:
+        if noise is not None and learn:
             noise.observe(y, s - var, nominal, s)
         nis = y * y / s
         if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
@@ -193,7 +219,7 @@ class HeadingEstimator(KalmanKernel):
             raised = y * y / self.settings.soft_gate
             var += raised - s
             s = raised
-        if self._waves is not None and self._time >= self._waves_from:
+        if self._waves is not None and self._time >= self._waves_from and learn:
             # The whole residual, also of a down-weighted reading: the tracker must see the sea's tails.
             self._track_waves(measures, y, nominal)
         self._correct(measures, y, s, var)

@@ -72,7 +72,7 @@ def test_a_compass_frozen_mid_turn_does_not_leave_a_quick_boat_circling(tmp_path
     # The lone compass of the 12 m boat freezes 3 s into a 30° course change. The gyro finds it
     # frozen after 10 s; the estimate it pulled meanwhile is a few degrees behind. Holding the
     # rudder (then midships: the boat carries 1° of weather helm) it swung on at 1–2°/s, 67° past
-    # the set heading 70 s on; dead-reckoned, it settles within the estimate's error.
+    # the set heading 70 s on; dead-reckoned, it settles within a few degrees.
     rig = engaged_quiet(tmp_path, "fast_boat", 2)
     target = rig.true_heading_deg() + 30.0
     assert "error" not in rig.command(command="adjust", degrees=30.0)
@@ -89,7 +89,9 @@ def test_a_compass_frozen_mid_turn_does_not_leave_a_quick_boat_circling(tmp_path
         rig.step(1.0)
         assert rig.daemon.no_heading_action == DEAD_RECKONING
         past = max(past, math.degrees(wrap_pi(math.radians(rig.true_heading_deg() - target))))
-    assert past < 15.0 and _off(rig, target) < 15.0
+    # Found frozen, the estimate is taken back to before the frozen run (daemon/estimator_history.py):
+    # without that, 11° past and 10° off at the end, the frozen readings' pull steered in.
+    assert past < 6.0 and _off(rig, target) < 6.0
 
 
 def test_a_rate_gyro_lost_too_ends_dead_reckoning_for_the_outage(tmp_path: Path) -> None:

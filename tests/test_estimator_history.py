@@ -1,0 +1,90 @@
+"""EstimatorHistory (daemon/estimator_history.py): the filter taken back to a checkpoint and given
+the readings without a heading again ends where it would have ended without the headings since."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from minorsky.daemon.estimator_history import EstimatorHistory
+from minorsky.estimation import EstimatorSettings, HeadingEstimator, NomotoModel
+from minorsky.estimation.readings import Measures, Reading
+
+MODEL = NomotoModel(K=0.185, T=107.3)
+DT = 0.05
+
+
+RATE = math.radians(1.0)  # a steady turn to starboard
+
+
+def _true_heading(time: float) -> float:
+    return math.radians(10.0) + RATE * time
+
+
+def _run(compass: Callable[[float], float | None], until: float,
+         history: EstimatorHistory | None = None) -> HeadingEstimator:
+    """A 1°/s turn read by the gyro, the rudder sensor and `compass(time)` (None: no reading)."""
+    est = HeadingEstimator(MODEL, EstimatorSettings())
+    for k in range(round(until / DT) + 1):
+        time = k * DT
+        readings = [Reading("rate_gyro", Measures.RATE, RATE, time),
+                    Reading("rudder", Measures.RUDDER_ANGLE, math.radians(5.0), time)]
+        heading = compass(time)
+        if heading is not None:
+            readings.append(Reading("gyrocompass", Measures.HEADING, heading, time))
+        for reading in readings:
+            est.update(reading)
+        est.predict(time)
+        if history is not None:
+            history.record(time, est, readings)
+    return est
+
+
+def _first_only(time: float) -> float | None:
+    return _true_heading(time) if time == 0.0 else None
+
+
+def test_taken_back_and_given_the_gyro_again_it_ends_as_if_the_compass_had_gone_quiet() -> None:
+    # Reference: the compass read until 20 s, then nothing. Taken back: it read a frozen value from
+    # 20 s (pulling the estimate behind the 1°/s turn), then was taken back to 20 s at 30 s.
+    quiet = _run(lambda time: _true_heading(time) if time < 20.0 else None, 30.0)
+    history = EstimatorHistory(30.0)
+    frozen = _run(lambda time: _true_heading(min(time, 20.0)), 30.0, history)
+    pulled = abs(frozen.estimate().heading - quiet.estimate().heading)
+    assert math.degrees(pulled) > 1.0  # the frozen compass held the estimate back
+    assert history.rewind(frozen, 20.0, 30.0) == pytest.approx(20.0)
+    back, reference = frozen.estimate(), quiet.estimate()
+    assert back.time == reference.time
+    assert math.degrees(abs(back.heading - reference.heading)) < 0.05
+    assert math.degrees(abs(back.gyro_bias - reference.gyro_bias)) < 1e-3
+    assert back.heading_var == pytest.approx(reference.heading_var, rel=1e-3)
+
+
+def test_it_goes_back_to_the_last_checkpoint_at_or_before_the_time() -> None:
+    history = EstimatorHistory(30.0)
+    est = _run(_first_only, 10.0, history)
+    assert history.rewind(est, 7.5, 10.0) == pytest.approx(7.0)
+    assert est.time == pytest.approx(10.0)
+    assert history.rewind(est, 7.5, 10.0) is None  # it starts over after a rewind
+
+
+def test_only_the_span_is_kept_and_a_time_before_it_goes_back_to_the_oldest() -> None:
+    history = EstimatorHistory(5.0)
+    est = _run(_first_only, 20.0, history)
+    assert history.rewind(est, 2.0, 20.0) == pytest.approx(15.0)
+    with pytest.raises(ValueError, match="span"):
+        EstimatorHistory(0.0)
+    assert EstimatorHistory.for_frozen_time(600.0).span == 60.0
+
+
+def test_a_checkpoint_is_a_copy() -> None:
+    est = _run(_first_only, 2.0)
+    checkpoint = est.checkpoint()
+    before = checkpoint.state.copy()
+    est.update(Reading("gyrocompass", Measures.HEADING, math.radians(40.0), 2.05))
+    assert np.array_equal(checkpoint.state, before)
+    est.restore(checkpoint)
+    assert np.array_equal(est.state, before) and est.time == checkpoint.time
