@@ -466,10 +466,11 @@ class DaemonSection(_Strict):
     rate_timeout_s: float = Field(1.0, gt=0, le=30, description="a rate gyro silent this long has failed, s")
     dead_reckoning_s: float = Field(
         120.0, ge=0, le=600, description="with no valid heading but a healthy rate gyro: steer on the heading it "
-                                        "dead-reckons this long, then hold the rudder (0: hold at once), s")
+                                        "dead-reckons up to this long (less if it is in doubt), then keep the rudder "
+                                        "at the trim it went straight with (0: hold the rudder at once), s")
     midships_after_s: float = Field(
-        30.0, ge=0, le=600, description="with no valid heading (and no dead reckoning left): hold the rudder this "
-                                        "long, then midships, s"
+        30.0, ge=0, le=600, description="with no valid heading and no dead reckoning (off, or no estimate): hold the "
+                                        "rudder this long, then midships, s"
     )
     status_interval_s: float = Field(1.0, gt=0, le=60, description="systemd STATUS= and log interval, s")
     jog_timeout_s: float = Field(0.5, gt=0, le=5, description="a non-follow-up jog stops unless renewed, s")

@@ -42,6 +42,10 @@ class EstimatorHistory:
 
     def record(self, now: float, estimator: HeadingEstimator, readings: list[Reading]) -> None:
         """After a tick: the readings without a heading it was given, and a checkpoint when one is due."""
+        if self._checkpoints and (estimator.time is None or estimator.generation != self._checkpoints[-1].generation):
+            # The state was dropped (a long gap) or started afresh: nothing kept belongs to it.
+            self._checkpoints.clear()
+            self._readings.clear()
         self._readings.extend((now, r) for r in readings if r.measures is not Measures.HEADING)
         if not self._checkpoints or now - self._checkpoints[-1].time >= CHECKPOINT_INTERVAL_S:
             checkpoint = estimator.checkpoint()

@@ -137,10 +137,11 @@ class Daemon:
         self.rudder_feedback_missing: str | None = None
         self.rudder_feedback_alarm = False
         # With no valid heading (steering_modes.steer_auto): since when, and what the helm does
-        # (NoHeading: on the rate gyro's dead reckoning, holding the rudder, midships) since when.
+        # (steering_modes: dead reckoning, trim, holding, midships) since when.
         self.no_heading_since: float | None = None
         self.no_heading_action: str | None = None
         self.no_heading_action_since: float | None = None
+        self.no_heading_trim: float | None = None  # rad, −δ̂_d when it was lost: the rudder to go straight with
         self.track: RadioTrack | None = None
         self.radio: tuple[float, float] | None = None  # (time, relative bearing) of the latest radio reading
         self.last_result: TickResult | None = None

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 from minorsky.daemon.alarms import AlarmId
 from minorsky.daemon.closed_loop import TickResult
 from minorsky.daemon.helm import Mode
+from minorsky.daemon.supervision import RATE_SOURCE
 from minorsky.estimation.angles import wrap_pi
 
 if TYPE_CHECKING:
@@ -28,16 +29,25 @@ FEEDBACK_SOURCE = "rudder_feedback"  # the steering-failure alarm's source when 
 
 # What the helm does in AUTO/TRACK without a valid heading (Daemon.no_heading_action), in order.
 DEAD_RECKONING = "dead_reckoning"   # the law on the heading the rate gyro dead-reckons
-HOLDING = "holding"                 # no rudder movement ordered
+TRIM = "trim"                       # after dead reckoning: the rudder taken to the trim it went straight with, and kept
+HOLDING = "holding"                 # without dead reckoning: no rudder movement ordered
 MIDSHIPS = "midships"               # the rudder taken midships
 NO_HEADING_LOG = {DEAD_RECKONING: "steering on the rate gyro's dead reckoning",
-                  HOLDING: "holding the rudder", MIDSHIPS: "taking the rudder midships"}
+                  TRIM: "taking the rudder to its trim", HOLDING: "holding the rudder",
+                  MIDSHIPS: "taking the rudder midships"}
+# Dead reckoning while the estimate's own heading σ is within this many off-heading limits: on the
+# gyro alone the filter is pessimistic on a quick hull in a calm sea (12 m boat SS2: σ 5° after 47 s
+# with the true error 1–3°; ended there, the trim then let it drift 11° off, 4° steered on).
+DEAD_RECKONING_STD_FACTOR = 2.0
+STUCK_GYRO_S = 2.0  # a rate gyro's value unchanged this long, with no compass to check it by, is not trusted
 
 
 def steer(daemon: Daemon, now: float, result: TickResult) -> None:
     """Order the gear for this tick according to the mode (STANDBY orders nothing)."""
     loop = daemon.assembly.loop
     daemon.rudder_feedback_missing = None
+    if daemon.no_heading_since is not None and daemon.mode not in (Mode.AUTO, Mode.TRACK):
+        clear_heading_loss(daemon)
     if daemon.mode is Mode.TRACK:
         follow_track(daemon, now)
     if daemon.mode in (Mode.AUTO, Mode.TRACK):
@@ -87,41 +97,91 @@ def steer_auto(daemon: Daemon, now: float, result: TickResult) -> None:
     if daemon.heading_valid() and result.order is not None:
         if daemon.no_heading_since is not None:
             log.warning("heading valid again after %.1f s; steering resumed", now - daemon.no_heading_since)
-            daemon.no_heading_since = daemon.no_heading_action = daemon.no_heading_action_since = None
+            clear_heading_loss(daemon)
         order(daemon, result.plant_order)
         return
     if daemon.no_heading_since is None:
         daemon.no_heading_since = now
-    action = no_heading_action(daemon, now, result)
+        estimate = result.estimate
+        if estimate is not None and math.isfinite(estimate.disturbance_rudder):
+            limit = math.radians(daemon.assembly.profile.rudder.max_deg)
+            daemon.no_heading_trim = max(-limit, min(limit, -estimate.disturbance_rudder))
+    action, why = no_heading_action(daemon, now, result)
     if action != daemon.no_heading_action:
-        log.error("no valid heading for %.1f s: %s", now - daemon.no_heading_since, NO_HEADING_LOG[action])
+        log.error("no valid heading for %.1f s: %s%s", now - daemon.no_heading_since, NO_HEADING_LOG[action],
+                  f" ({why})" if why else "")
         daemon.no_heading_action, daemon.no_heading_action_since = action, now
     if action == DEAD_RECKONING:
         order(daemon, result.plant_order)
     elif action == HOLDING:
         order(daemon, 0.0 if daemon.gear.steering == "rate" else present_rudder(daemon))
+    elif action == TRIM:
+        order(daemon, towards_angle(daemon, daemon.no_heading_trim or 0.0, now))
     else:
         order(daemon, towards_angle(daemon, 0.0, now))
 
 
-def no_heading_action(daemon: Daemon, now: float, result: TickResult) -> str:
-    """What the helm does this tick without a valid heading: dead reckoning, holding, midships.
+def clear_heading_loss(daemon: Daemon) -> None:
+    """A heading again, or the helm out of AUTO/TRACK: nothing is being done for the want of one."""
+    daemon.no_heading_since = daemon.no_heading_action = daemon.no_heading_action_since = None
+    daemon.no_heading_trim = None
+
+
+def no_heading_action(daemon: Daemon, now: float, result: TickResult) -> tuple[str, str | None]:
+    """What the helm does this tick without a valid heading, and why dead reckoning is over (None: it is not).
 
     The estimator goes on integrating the rate gyro (its bias as learned), so the law can hold the
     set heading on it for a while: a course it was turning through, or the rudder it had on, is not
-    simply kept (held mid-turn, the rudder turns the ship in circles). Once the gyro is unhealthy or
-    its time is up, dead reckoning is over for this outage (a gyro that flickers back is not trusted
-    again until a heading has been seen); the rudder is held, then taken midships."""
+    simply kept (held mid-turn, the rudder turns the ship in circles). Dead reckoning ends for the
+    outage (a gyro that comes back is not trusted again until a heading has been seen) when its time
+    is up or it is in doubt (`dead_reckoning_doubt`, also at the loss); the rudder is then taken to
+    the trim the ship went straight with when the heading was lost, rather than held where the law
+    left it (mid-turn, or hard over on a gyro gone wrong), and kept there: it is this ship's midships
+    (a 12 m boat with 1° of weather helm turns 1°/s with the rudder amidships). With dead reckoning
+    off (`dead_reckoning_s` 0), or no estimate at the loss, the rudder is held, then taken midships."""
     config = daemon.assembly.config.daemon
     previous, since = daemon.no_heading_action, daemon.no_heading_action_since
-    if previous in (None, DEAD_RECKONING) and result.order is not None and daemon.rate_valid() \
-            and now - daemon.no_heading_since < config.dead_reckoning_s:
-        return DEAD_RECKONING
-    if previous in (None, DEAD_RECKONING):
-        return HOLDING if config.midships_after_s > 0.0 else MIDSHIPS
-    if previous == HOLDING and since is not None and now - since < config.midships_after_s:
-        return HOLDING
-    return MIDSHIPS
+    if previous is None or previous == DEAD_RECKONING:
+        if previous is None and config.dead_reckoning_s <= 0.0:
+            why = "off"
+        else:
+            why = dead_reckoning_doubt(daemon, now, result)
+        if why is None:
+            return DEAD_RECKONING, None
+        if config.midships_after_s <= 0.0:
+            return MIDSHIPS, why
+        if why == "off" or daemon.no_heading_trim is None:
+            return HOLDING, None if why == "off" else why
+        return TRIM, why if previous is None else f"dead reckoning over: {why}"
+    if previous == TRIM or (previous == HOLDING and since is not None and now - since < config.midships_after_s):
+        return previous, None
+    return MIDSHIPS, None
+
+
+def dead_reckoning_doubt(daemon: Daemon, now: float, result: TickResult) -> str | None:
+    """Why the rate gyro's dead reckoning cannot (or can no longer) be steered by; None: it can.
+
+    With no compass the gyro's own cross-checks are gone (a stuck or drifting gyro is no longer
+    found), so it must also look right by itself: its value still moving, the estimate's own σ
+    within twice the off-heading limit, the law not pinned at the rudder limit."""
+    config = daemon.assembly.config.daemon
+    estimate = result.estimate
+    if result.order is None or estimate is None:
+        return "no estimate"
+    if not daemon.rate_valid():
+        return "the rate gyro is not healthy"
+    if now - daemon.no_heading_since >= config.dead_reckoning_s:
+        return f"{config.dead_reckoning_s:g} s are up"
+    unchanged_since = daemon.supervisor.health[RATE_SOURCE].unchanged_since
+    if unchanged_since is not None and now - unchanged_since >= STUCK_GYRO_S:
+        return f"the rate gyro's value unchanged for {now - unchanged_since:.1f} s"
+    limit = DEAD_RECKONING_STD_FACTOR * daemon.supervisor.alarms.limits.off_heading_limit
+    if not math.sqrt(max(estimate.heading_var, 0.0)) <= limit:
+        return (f"the estimate's heading uncertain by {math.degrees(math.sqrt(estimate.heading_var)):.1f}° "
+                f"(limit {math.degrees(limit):g}°, twice the off-heading limit)")
+    if daemon.supervisor.is_active(AlarmId.RUDDER_LIMIT):
+        return "the rudder at its limit"
+    return None
 
 
 def present_rudder(daemon: Daemon) -> float:

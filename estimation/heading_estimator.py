@@ -68,6 +68,10 @@ class EstimatorCheckpoint:
     covariance: np.ndarray
     rudder: float | None
     rudder_var: float
+    generation: int   # HeadingEstimator.generation: a checkpoint from before a re-initialisation is not this state's
+    reject_runs: dict[str, tuple[int, float]]
+    last_accepted: dict[Measures, dict[str, float]]
+    last_rejected: dict[Measures, dict[str, tuple[float, float]]]
 
 
 class HeadingEstimator(KalmanKernel):
@@ -88,6 +92,7 @@ class HeadingEstimator(KalmanKernel):
         self._rudder: float | None = None
         self._rudder_var = self.settings.rudder_std**2
         self.rejected: dict[str, int] = {}
+        self.generation = 0  # initialisations so far (a state dropped after a long gap starts a new one)
         self.downweighted: dict[str, int] = {}
         # Every reading past the soft gate rejected (no soft zone); set by the daemon, see above.
         self.one_gate = False
@@ -147,23 +152,29 @@ class HeadingEstimator(KalmanKernel):
         """The state as it is now (None before initialisation). Learned noise and sea are not in it."""
         if self._x is None or self._P is None or self._time is None:
             return None
-        return EstimatorCheckpoint(self._time, self._x.copy(), self._P.copy(), self._rudder, self._rudder_var)
+        return EstimatorCheckpoint(self._time, self._x.copy(), self._P.copy(), self._rudder, self._rudder_var,
+                                   self.generation, dict(self._reject_run),
+                                   {m: dict(d) for m, d in self._last_accepted.items()},
+                                   {m: dict(d) for m, d in self._last_rejected.items()})
 
     def restore(self, checkpoint: EstimatorCheckpoint) -> None:
         """Go back to a checkpoint's state; readings since must be given again (`update(..., learn=False)`)."""
         self._x, self._P = checkpoint.state.copy(), checkpoint.covariance.copy()
         self._time, self._pht = checkpoint.time, None
         self._rudder, self._rudder_var = checkpoint.rudder, checkpoint.rudder_var
+        self._reject_run = dict(checkpoint.reject_runs)
+        self._last_accepted = {m: dict(d) for m, d in checkpoint.last_accepted.items()}
+        self._last_rejected = {m: dict(d) for m, d in checkpoint.last_rejected.items()}
 
     def update(self, reading: Reading, *, learn: bool = True) -> UpdateResult:
         """Predict to reading.time, then use the reading (see the module docstring).
 
         learn=False: a reading given again after `restore` — the noise and wave adaptation have
-        already learned from it and do not count it twice."""
+        already learned from it, and the counts (`rejected`, `downweighted`, `reacquired`) have it."""
         measures = reading.measures
         value = reading.value
         if not math.isfinite(value):
-            self.rejected[reading.source] = self.rejected.get(reading.source, 0) + 1
+            self._count(self.rejected, reading.source, learn)
             return _NOT_USED
         if measures is Measures.RUDDER_ANGLE:
             self.predict(reading.time)  # the old δ held until now
@@ -181,7 +192,7 @@ class HeadingEstimator(KalmanKernel):
         age = self._time - reading.time
         if age > 0.0:  # older than the state (latency, or another source went first): retrodict
             if age > self.settings.max_reading_age:
-                self.rejected[source] = self.rejected.get(source, 0) + 1
+                self._count(self.rejected, source, learn)
                 return _NOT_USED
             row = self._discrete.delayed_row(measures, age)
         var = self._default_var[measures] if reading.std is None else reading.std * reading.std
@@ -192,11 +203,11 @@ class HeadingEstimator(KalmanKernel):
             noise = self._noise_scale(source)
             y, s = self._innovation(measures, value, var if noise is None else var * noise.scale, row)
             if y * y / s > (self.settings.soft_gate if self.one_gate else self.settings.gate) and abs(y) <= take[1]:
-                return self._reacquire(measures, source, value, var, row, 0)
+                return self._reacquire(measures, source, value, var, row, 0, learn)
         if run is not None and run[0] >= self.settings.reacquire_after:
             if not (self._other_source_accepted(measures, source, run[1])
                     or self._nearer_witness(measures, source, run[1])):
-                return self._reacquire(measures, source, value, var, row, run[0])
+                return self._reacquire(measures, source, value, var, row, run[0], learn)
         noise = self._noise_scale(source)
         nominal = var
         if noise is not None:
@@ -206,7 +217,7 @@ class HeadingEstimator(KalmanKernel):
             noise.observe(y, s - var, nominal, s)
         nis = y * y / s
         if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
-            self.rejected[source] = self.rejected.get(source, 0) + 1
+            self._count(self.rejected, source, learn)
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
             self._last_rejected[measures][source] = (self._time, abs(y))
             logger.debug("%s: %s rejected, innovation %.4g, NIS %.3g", source, measures.value, y, nis)
@@ -215,7 +226,7 @@ class HeadingEstimator(KalmanKernel):
         if downweighted:
             # R raised so that S = y²/soft_gate: the pull, √soft_gate·σ at the soft gate, falls as 1/y
             # beyond it (a constant Huber pull measured worse on the fast boat: SS6 J 0.96 → 1.9).
-            self.downweighted[source] = self.downweighted.get(source, 0) + 1
+            self._count(self.downweighted, source, learn)
             raised = y * y / self.settings.soft_gate
             var += raised - s
             s = raised
@@ -281,6 +292,7 @@ class HeadingEstimator(KalmanKernel):
         if s.wave_filter:
             diagonal.extend(stationary_wave_covariance(s))
         self._x = x
+        self.generation += 1
         self._P = np.diag(diagonal)
         self._time = reading.time
         self._accepted(Measures.HEADING, reading.source)
@@ -362,8 +374,13 @@ class HeadingEstimator(KalmanKernel):
         return any(t >= since and y < WITNESS_RATIO * own[1]
                    for other, (t, y) in self._last_rejected[measures].items() if other != source)
 
+    @staticmethod
+    def _count(counts: dict[str, int], source: str, learn: bool) -> None:
+        if learn:  # a reading given again after `restore` was counted the first time
+            counts[source] = counts.get(source, 0) + 1
+
     def _reacquire(self, measures: Measures, source: str, value: float, var: float,
-                   row: DelayedRow | None, rejects: int) -> UpdateResult:
+                   row: DelayedRow | None, rejects: int, learn: bool = True) -> UpdateResult:
         """Reset the covariance of what this source observes, then take its reading ungated."""
         s = self.settings
         if measures is Measures.HEADING:
@@ -379,6 +396,8 @@ class HeadingEstimator(KalmanKernel):
         y, s_var = self._innovation(measures, value, var, row)
         self._correct(measures, y, s_var, var)
         self._accepted(measures, source)
+        if not learn:
+            return UpdateResult(accepted=True, innovation=y, nis=y * y / s_var, reacquired=True)
         count = self.reacquired.get(source, 0) + 1
         self.reacquired[source] = count
         # Warn on the first re-acquisition and then at powers of ten: a source that keeps

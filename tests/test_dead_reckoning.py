@@ -1,16 +1,17 @@
-"""With no valid heading the helm steers on the rate gyro's dead reckoning for a while, then holds
-the rudder, then takes it midships (daemon/steering_modes.py). Held mid-turn, the rudder turned the
+"""With no valid heading the helm steers on the rate gyro's dead reckoning for a while, then takes
+the rudder to its trim, then midships (daemon/steering_modes.py). Held mid-turn, the rudder turned the
 ship on: a lone compass lost during a course change left the Mariner 7° short of its course and
 still swinging, the 12 m boat circling. Fake-clock daemon on the simulated vessel."""
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 
 import pytest
 
-from minorsky.daemon.steering_modes import DEAD_RECKONING, HOLDING, MIDSHIPS
+from minorsky.daemon.steering_modes import DEAD_RECKONING, HOLDING, MIDSHIPS, TRIM
 from minorsky.estimation.angles import wrap_pi
 
 from fake_clock_rig import Rig, engaged_quiet
@@ -51,12 +52,16 @@ def test_a_compass_lost_mid_turn_is_steered_through_on_the_rate_gyro(tmp_path: P
     assert rig.status("rate_gyro").healthy and not rig.status("gyrocompass").healthy
     assert {"no_heading", "heading_source_failure"} <= set(rig.daemon.supervisor.active())
     assert rig.command(command="status")["no_heading_action"] == DEAD_RECKONING
-    rig.step(20.0)  # its time is up (120 s): the rudder is held where the law left it
-    assert rig.daemon.no_heading_action == HOLDING
-    held = rig.vessel.truth().rudder
-    rig.step(5.0)
-    assert rig.vessel.truth().rudder == pytest.approx(held, abs=math.radians(0.1))
+    rig.step(20.0)  # its time is up (120 s): the rudder goes to the trim it went straight with
+    assert rig.daemon.no_heading_action == TRIM
+    trim = rig.daemon.no_heading_trim
+    assert trim == pytest.approx(-rig.daemon.assembly.loop.estimator.estimate().disturbance_rudder, abs=math.radians(1.0))
+    rig.step(10.0)
+    assert rig.vessel.truth().rudder == pytest.approx(trim, abs=math.radians(0.1))
     assert _off(rig, target) < 1.5
+    rig.step(60.0)  # and kept (not taken midships: the trim is this ship's midships)
+    assert rig.daemon.no_heading_action == TRIM
+    assert rig.vessel.truth().rudder == pytest.approx(trim, abs=math.radians(0.1))
 
 
 def test_without_dead_reckoning_the_held_rudder_leaves_the_ship_off_course(tmp_path: Path) -> None:
@@ -87,7 +92,7 @@ def test_a_compass_frozen_mid_turn_does_not_leave_a_quick_boat_circling(tmp_path
     past = 0.0
     for _ in range(100):
         rig.step(1.0)
-        assert rig.daemon.no_heading_action == DEAD_RECKONING
+        assert rig.daemon.no_heading_action in (DEAD_RECKONING, TRIM)
         past = max(past, math.degrees(wrap_pi(math.radians(rig.true_heading_deg() - target))))
     # Found frozen, the estimate is taken back to before the frozen run (daemon/estimator_history.py):
     # without that, 11° past and 10° off at the end, the frozen readings' pull steered in.
@@ -100,13 +105,64 @@ def test_a_rate_gyro_lost_too_ends_dead_reckoning_for_the_outage(tmp_path: Path)
     gyro_quiet = {"on": True}
     rig.filters.append(lambda name, value: None if name == "rate_gyro" and gyro_quiet["on"] else value)
     rig.step(2.0)
-    assert rig.daemon.no_heading_action == HOLDING
+    assert rig.daemon.no_heading_action == TRIM
     gyro_quiet["on"] = False   # it comes back, and is healthy again ...
     rig.step(10.0)
     assert rig.status("rate_gyro").healthy
-    assert rig.daemon.no_heading_action == HOLDING  # ... but is not steered by until a heading is seen
-    rig.step(25.0)  # midships_after_s (30 s) after the hold began
-    assert rig.daemon.no_heading_action == MIDSHIPS
+    assert rig.daemon.no_heading_action == TRIM  # ... but is not steered by until a heading is seen
+    rig.step(40.0)
+    assert rig.daemon.no_heading_action == TRIM  # kept past midships_after_s (30 s)
+
+
+@pytest.mark.parametrize("stuck_at", [None, 0.0, math.radians(0.3)])
+def test_a_rate_gyro_that_sticks_during_dead_reckoning_is_not_steered_by(tmp_path: Path, stuck_at: float | None) -> None:
+    # With no compass the gyro's cross-checks are gone; a gyro bit-identical for 2 s is not trusted.
+    # (Steered by, the stuck gyro put the Mariner's rudder hard over for 100 s: a 179° swing.)
+    rig, target = _turned_then_lost(tmp_path, 120.0)
+    rig.step(3.0)
+    assert rig.daemon.no_heading_action == DEAD_RECKONING
+    stuck: dict[str, float] = {}
+    rig.filters.append(lambda name, value: stuck.setdefault("v", value if stuck_at is None else stuck_at)
+                       if name == "rate_gyro" else value)
+    rig.step(3.0)
+    assert rig.daemon.no_heading_action == TRIM
+    worst = 0.0
+    for _ in range(60):
+        rig.step(1.0)
+        worst = max(worst, abs(math.degrees(rig.vessel.truth().rudder)))
+    assert worst < 10.0  # the trim, not the limit (35°)
+
+
+def test_the_estimate_is_taken_back_only_for_a_frozen_compass_and_with_dead_reckoning(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    def lost(directory: Path, dead_reckoning_s: float, fault: str) -> int:
+        directory.mkdir()
+        rig = engaged_quiet(directory, "mariner", 2, extra=f"[daemon]\ndead_reckoning_s = {dead_reckoning_s}\n")
+        rig.command(command="adjust", degrees=30.0)
+        rig.step(10.0)
+        frozen: dict[str, float] = {}
+        if fault == "frozen":
+            rig.filters.append(lambda name, value: frozen.setdefault("v", value) if name == "gyrocompass" else value)
+        else:
+            _silenced(rig, "gyrocompass")
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="minorsky.daemon.estimator_history"):
+            rig.step(40.0)
+        assert rig.daemon.no_heading_since is not None
+        return sum("taken back" in record.message for record in caplog.records)
+
+    assert lost(tmp_path / "a", 120.0, "frozen") == 1
+    assert lost(tmp_path / "b", 0.0, "frozen") == 0
+    assert lost(tmp_path / "c", 120.0, "silent") == 0
+
+
+def test_leaving_auto_ends_what_is_done_for_the_want_of_a_heading(tmp_path: Path) -> None:
+    rig, _ = _turned_then_lost(tmp_path, 120.0)
+    assert rig.daemon.orders_the_law()
+    assert "error" not in rig.command(command="standby")
+    rig.step(1.0)
+    status = rig.command(command="status")
+    assert status["no_heading"] is False and status["no_heading_action"] is None
 
 
 def test_a_heading_back_during_dead_reckoning_resumes_steering(tmp_path: Path) -> None:
