@@ -88,3 +88,35 @@ def test_a_checkpoint_is_a_copy() -> None:
     assert np.array_equal(checkpoint.state, before)
     est.restore(checkpoint)
     assert np.array_equal(est.state, before) and est.time == checkpoint.time
+
+
+def test_readings_given_again_are_not_counted_twice() -> None:
+    # Every 40th gyro reading is a spike the gate throws out: the counts must not grow on the replay.
+    est = HeadingEstimator(MODEL, EstimatorSettings())
+    history = EstimatorHistory(30.0)
+    for k in range(round(20.0 / DT) + 1):
+        time = k * DT
+        rate = RATE + (math.radians(20.0) if k % 40 == 39 else 0.0)
+        readings = [Reading("rate_gyro", Measures.RATE, rate, time),
+                    Reading("rudder", Measures.RUDDER_ANGLE, math.radians(5.0), time)]
+        if time < 10.0:
+            readings.append(Reading("gyrocompass", Measures.HEADING, _true_heading(time), time))
+        for reading in readings:
+            est.update(reading)
+        est.predict(time)
+        history.record(time, est, readings)
+    counts = (dict(est.rejected), dict(est.downweighted), dict(est.reacquired))
+    assert counts[0].get("rate_gyro", 0) + counts[1].get("rate_gyro", 0) >= 5
+    assert history.rewind(est, 10.0, 20.0) == pytest.approx(10.0)
+    assert (est.rejected, est.downweighted, est.reacquired) == counts
+
+
+def test_a_history_from_before_the_state_was_dropped_is_not_gone_back_to() -> None:
+    history = EstimatorHistory(30.0)
+    est = _run(_first_only, 5.0, history)
+    generation = est.generation
+    est.predict(5.0 + 2.0 * est.settings.max_prediction_gap)  # a long outage drops the state
+    history.record(est.settings.max_prediction_gap * 2.0 + 5.0, est, [])
+    assert history.rewind(est, 4.0, 6.0) is None
+    est.update(Reading("gyrocompass", Measures.HEADING, 0.5, 100.0))  # initialised afresh
+    assert est.generation == generation + 1
