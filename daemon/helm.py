@@ -200,7 +200,7 @@ def status(daemon: Daemon) -> dict[str, Any]:
         "rudder_deg": None if loop.rudder_angle is None else math.degrees(loop.rudder_angle),
         "gear_released": daemon.gear.released,
         "no_heading": daemon.no_heading_since is not None,
-        "no_heading_action": daemon.no_heading_action,  # dead_reckoning, holding, midships; None: a heading
+        "no_heading_action": daemon.no_heading_action,  # dead_reckoning, trim, holding, midships; None: a heading
         "heading_source": daemon.supervisor.selected,
         "alarms": daemon.supervisor.active(),
         "track_bearing_deg": None if daemon.track is None or daemon.track.bearing is None

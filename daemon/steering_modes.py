@@ -39,7 +39,8 @@ NO_HEADING_LOG = {DEAD_RECKONING: "steering on the rate gyro's dead reckoning",
 # gyro alone the filter is pessimistic on a quick hull in a calm sea (12 m boat SS2: σ 5° after 47 s
 # with the true error 1–3°; ended there, the trim then let it drift 11° off, 4° steered on).
 DEAD_RECKONING_STD_FACTOR = 2.0
-STUCK_GYRO_S = 2.0  # a rate gyro's value unchanged this long, with no compass to check it by, is not trusted
+STUCK_GYRO_S = 2.0  # a rate gyro's value unchanged this long, with no compass to check it by, is not trusted ...
+STUCK_GYRO_STEPS = 3.0  # ... if the model expected it to move by more than this many of its resolution steps
 
 
 def steer(daemon: Daemon, now: float, result: TickResult) -> None:
@@ -148,11 +149,11 @@ def no_heading_action(daemon: Daemon, now: float, result: TickResult) -> tuple[s
             why = dead_reckoning_doubt(daemon, now, result)
         if why is None:
             return DEAD_RECKONING, None
+        if why != "off" and daemon.no_heading_trim is not None:
+            return TRIM, why if previous is None else f"dead reckoning over: {why}"
         if config.midships_after_s <= 0.0:
-            return MIDSHIPS, why
-        if why == "off" or daemon.no_heading_trim is None:
-            return HOLDING, None if why == "off" else why
-        return TRIM, why if previous is None else f"dead reckoning over: {why}"
+            return MIDSHIPS, None if why == "off" else why
+        return HOLDING, None if why == "off" else why
     if previous == TRIM or (previous == HOLDING and since is not None and now - since < config.midships_after_s):
         return previous, None
     return MIDSHIPS, None
@@ -162,8 +163,8 @@ def dead_reckoning_doubt(daemon: Daemon, now: float, result: TickResult) -> str 
     """Why the rate gyro's dead reckoning cannot (or can no longer) be steered by; None: it can.
 
     With no compass the gyro's own cross-checks are gone (a stuck or drifting gyro is no longer
-    found), so it must also look right by itself: its value still moving, the estimate's own σ
-    within twice the off-heading limit, the law not pinned at the rudder limit."""
+    found), so it must also look right by itself: its value moving as the model expects, the
+    estimate's own σ within twice the off-heading limit, the law not pinned at the rudder limit."""
     config = daemon.assembly.config.daemon
     estimate = result.estimate
     if result.order is None or estimate is None:
@@ -172,9 +173,15 @@ def dead_reckoning_doubt(daemon: Daemon, now: float, result: TickResult) -> str 
         return "the rate gyro is not healthy"
     if now - daemon.no_heading_since >= config.dead_reckoning_s:
         return f"{config.dead_reckoning_s:g} s are up"
-    unchanged_since = daemon.supervisor.health[RATE_SOURCE].unchanged_since
+    gyro = daemon.supervisor.health[RATE_SOURCE]
+    unchanged_since = gyro.unchanged_since
     if unchanged_since is not None and now - unchanged_since >= STUCK_GYRO_S:
-        return f"the rate gyro's value unchanged for {now - unchanged_since:.1f} s"
+        # Only while the model says the rate should have moved by a few of its steps: a quiet,
+        # coarse gyro (ROT in 0.1°/min at 1 Hz) on a steady course may repeat itself for seconds.
+        expected = abs(estimate.rate_rate) * (now - unchanged_since)
+        if expected > STUCK_GYRO_STEPS * gyro.resolution:
+            return (f"the rate gyro's value unchanged for {now - unchanged_since:.1f} s "
+                    f"where a change of {math.degrees(expected) * 60.0:.1f}°/min was expected")
     limit = DEAD_RECKONING_STD_FACTOR * daemon.supervisor.alarms.limits.off_heading_limit
     if not math.sqrt(max(estimate.heading_var, 0.0)) <= limit:
         return (f"the estimate's heading uncertain by {math.degrees(math.sqrt(estimate.heading_var)):.1f}° "

@@ -14,7 +14,7 @@ import pytest
 from minorsky.daemon.steering_modes import DEAD_RECKONING, HOLDING, MIDSHIPS, TRIM
 from minorsky.estimation.angles import wrap_pi
 
-from fake_clock_rig import Rig, engaged_quiet
+from fake_clock_rig import Rig, engaged_quiet, write_config
 
 
 def _off(rig: Rig, target_deg: float) -> float:
@@ -89,10 +89,12 @@ def test_a_compass_frozen_mid_turn_does_not_leave_a_quick_boat_circling(tmp_path
         if rig.daemon.no_heading_since is not None:
             break
     assert rig.daemon.no_heading_action == DEAD_RECKONING
+    lost_at = rig.daemon.no_heading_since
     past = 0.0
     for _ in range(100):
         rig.step(1.0)
-        assert rig.daemon.no_heading_action in (DEAD_RECKONING, TRIM)
+        # Dead-reckoned at least 40 s (its σ reaches twice the off-heading limit at ~60 s), then the trim.
+        assert rig.daemon.no_heading_action in ((DEAD_RECKONING,) if rig.time - lost_at < 40.0 else (DEAD_RECKONING, TRIM))
         past = max(past, math.degrees(wrap_pi(math.radians(rig.true_heading_deg() - target))))
     # Found frozen, the estimate is taken back to before the frozen run (daemon/estimator_history.py):
     # without that, 11° past and 10° off at the end, the frozen readings' pull steered in.
@@ -176,3 +178,25 @@ def test_a_heading_back_during_dead_reckoning_resumes_steering(tmp_path: Path) -
     assert rig.daemon.no_heading_since is None and rig.daemon.no_heading_action is None
     status = rig.command(command="status")
     assert status["no_heading"] is False and status["no_heading_action"] is None
+
+
+def test_the_trim_balances_the_weather_helm(tmp_path: Path) -> None:
+    # A steady 4° of weather helm: the trim must be the rudder that balances it (−δ̂_d, a sign that
+    # is easy to get wrong), so the ship, its compass and gyro both lost, goes on nearly straight.
+    path = write_config(tmp_path, sea_state=2, extra="[daemon]\ndead_reckoning_s = 120.0\n")
+    path.write_text(path.read_text().replace("seed = 1\n", "seed = 1\nwind_rudder_deg = 4.0\nwind_step_time_s = 0.0\n"
+                                                             "course_change_deg = 0.0\n"), encoding="utf-8")
+    rig = Rig(path)
+    rig.step(20.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    rig.step(120.0)
+    weather_helm = rig.vessel.truth().disturbance_rudder
+    assert math.degrees(weather_helm) == pytest.approx(4.0, abs=1.5)
+    start = rig.true_heading_deg()
+    rig.filters.append(lambda name, value: None if name in ("gyrocompass", "rate_gyro") else value)
+    rig.step(3.0)
+    assert rig.daemon.no_heading_action == TRIM  # no gyro: no dead reckoning, the trim at once
+    assert rig.daemon.no_heading_trim == pytest.approx(-weather_helm, abs=math.radians(1.0))
+    rig.step(120.0)
+    assert rig.vessel.truth().rudder == pytest.approx(rig.daemon.no_heading_trim, abs=math.radians(0.1))
+    assert _off(rig, start) < 8.0  # held (or midships) with 4° of weather helm it would turn away

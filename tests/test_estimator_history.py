@@ -120,3 +120,15 @@ def test_a_history_from_before_the_state_was_dropped_is_not_gone_back_to() -> No
     assert history.rewind(est, 4.0, 6.0) is None
     est.update(Reading("gyrocompass", Measures.HEADING, 0.5, 100.0))  # initialised afresh
     assert est.generation == generation + 1
+
+
+def test_a_history_from_before_a_drop_and_a_new_start_in_one_tick_is_not_gone_back_to() -> None:
+    # In the daemon the drop and the new initialisation come in one tick (a long outage, then a
+    # heading): the estimator has a state at every record, only its generation tells.
+    history = EstimatorHistory(30.0)
+    est = _run(_first_only, 5.0, history)
+    later = 5.0 + 2.0 * est.settings.max_prediction_gap
+    est.update(Reading("gyrocompass", Measures.HEADING, 0.5, later))  # dropped, then initialised afresh
+    assert est.time == later
+    history.record(later, est, [])
+    assert history.rewind(est, 4.0, later) == pytest.approx(later)  # only the new state's checkpoint
