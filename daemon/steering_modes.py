@@ -142,18 +142,15 @@ def no_heading_action(daemon: Daemon, now: float, result: TickResult) -> tuple[s
     off (`dead_reckoning_s` 0), or no estimate at the loss, the rudder is held, then taken midships."""
     config = daemon.assembly.config.daemon
     previous, since = daemon.no_heading_action, daemon.no_heading_action_since
+    if previous is None and config.dead_reckoning_s <= 0.0:
+        return (HOLDING if config.midships_after_s > 0.0 else MIDSHIPS), None
     if previous is None or previous == DEAD_RECKONING:
-        if previous is None and config.dead_reckoning_s <= 0.0:
-            why = "off"
-        else:
-            why = dead_reckoning_doubt(daemon, now, result)
+        why = dead_reckoning_doubt(daemon, now, result)
         if why is None:
             return DEAD_RECKONING, None
-        if why != "off" and daemon.no_heading_trim is not None:
+        if daemon.no_heading_trim is not None:
             return TRIM, why if previous is None else f"dead reckoning over: {why}"
-        if config.midships_after_s <= 0.0:
-            return MIDSHIPS, None if why == "off" else why
-        return HOLDING, None if why == "off" else why
+        return (HOLDING if config.midships_after_s > 0.0 else MIDSHIPS), why
     if previous == TRIM or (previous == HOLDING and since is not None and now - since < config.midships_after_s):
         return previous, None
     return MIDSHIPS, None
