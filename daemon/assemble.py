@@ -415,6 +415,7 @@ def estimator(config: Config, profile: VesselProfile, initial_gyro_bias: float =
             **({"wave_yaw_std_limits": (rad(est.wave_yaw_deg), rad(WAVE_YAW_MAX_DEG))}
                if est.wave_yaw_tracking and not est.wave_tracking else {}),
             initial_gyro_bias=initial_gyro_bias,
+            drift_floor=rad(est.bias_drift_deg),  # 0: the drift check off
             # Back-dated readings (known latency) must stay within the filter's retrodiction window.
             max_reading_age=max(1.0, 2.0 * heading_latency(config) + 0.5),
         )

@@ -220,6 +220,12 @@ class EstimatorSection(_Strict):
         "equal to gate_chi2 rejects them instead, as before. With gate_chi2 set and this not, it equals gate_chi2. "
         "The daemon uses the soft zone only while fewer than two listed compasses are healthy"
     )
+    bias_drift_deg: float = Field(
+        0.5, ge=0, le=5, description="re-learn the rate gyro's bias when a compass's innovations, averaged over "
+        "5 s on a steady course (estimated turn under 0.5°/s), stand off by more than this and 3σ, deg; 0: off. "
+        "A step in a gyro's bias (a knock, a temperature change) otherwise runs the gyro-integrated heading off "
+        "the compass (0.3°/s: the Mariner 34° off course, the tanker circling, with the compass healthy)"
+    )
     heading_noise_deg: float = Field(0.2, gt=0, le=20, description="heading measurement noise, deg")
     rate_noise_deg_s: float = Field(0.05, gt=0, le=10, description="rate gyro noise, deg/s")
     rudder_noise_deg: float = Field(0.2, gt=0, le=10, description="rudder feedback noise, deg")

@@ -171,6 +171,7 @@ def run(spec: SimRun, progress: Callable[[float], None] | None = None) -> SimRes
     summary = _summary(config, spec, trace, scenario, course_target, wall, truth_source is not None)
     summary["rejected_readings"] = dict(loop.estimator.rejected)
     summary["downweighted_readings"] = dict(loop.estimator.downweighted)
+    summary["bias_relearned"] = dict(loop.estimator.bias_relearned)
     return SimResult(summary=summary, trace=trace)
 
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .adaptation import NoiseScale, WaveTracker
+from .adaptation import HeadingDrift, NoiseScale, WaveTracker
 from .angles import TWO_PI, wrap_2pi
 from .discretisation import (
     BIAS, DIST, PSI, RATE, WAVE, WAVE_RATE, DelayedRow, DiscreteModel, DiscreteStep, measurement_indices,
@@ -105,6 +105,8 @@ class HeadingEstimator(KalmanKernel):
         # the bound is taken as the reference (`take_next`); None: none pending.
         self._take_next: tuple[str, float] | None = None
         self._noise: dict[str, NoiseScale] = {}
+        self._drift: dict[str, HeadingDrift] = {}
+        self.bias_relearned: dict[str, int] = {}
         self._waves: WaveTracker | None = None
         if self.settings.wave_filter and self.settings.wave_adaptation:
             s = self.settings
@@ -216,7 +218,12 @@ class HeadingEstimator(KalmanKernel):
         if noise is not None and learn:
             noise.observe(y, s - var, nominal, s)
         nis = y * y / s
+        nominal_s = s - var + nominal  # S with the configured R: the drift is judged against it
         if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
+            if measures is Measures.HEADING and learn and self.settings.drift_floor > 0.0:
+                # At the gate's edge: a drift's innovations grow past it; a compass's jump is re-acquired
+                # after `reacquire_after` of them, too few to move the mean past the limit.
+                self._watch_drift(source, math.copysign(math.sqrt(self.settings.gate * s), y), nominal_s)
             self._count(self.rejected, source, learn)
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
             self._last_rejected[measures][source] = (self._time, abs(y))
@@ -235,6 +242,8 @@ class HeadingEstimator(KalmanKernel):
             self._track_waves(measures, y, nominal)
         self._correct(measures, y, s, var)
         self._accepted(measures, source)
+        if measures is Measures.HEADING and learn and self.settings.drift_floor > 0.0:
+            self._watch_drift(source, y, nominal_s)
         if downweighted and run is not None:
             # A run that began with a rejected reading goes on while the readings stay past the soft
             # gate: a sensor's jump whose R the noise adaptation has since raised is still a jump, and
@@ -349,6 +358,38 @@ class HeadingEstimator(KalmanKernel):
             s = self.settings
             noise = self._noise[source] = NoiseScale(s.noise_adaptation_readings, s.max_noise_scale, s.soft_gate)
         return noise
+
+    def _watch_drift(self, source: str, y: float, nominal_s: float) -> None:
+        """A heading source's innovations with a mean on a steady course: re-learn the gyro's bias
+        (see EstimatorSettings.drift_time) — if every other heading source read lately drifts the
+        same way, and none was gated out meanwhile. Two compasses a few degrees apart pull ψ̂ between
+        them: their means are of opposite signs, which is their dispute (the heading monitor's), not
+        the gyro's."""
+        st = self.settings
+        drift = self._drift.get(source)
+        if drift is None:
+            drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
+        if abs(self._x.item(RATE)) >= st.drift_steady_rate:  # a turn: a card's lag, not a drift
+            drift.forget()
+            return
+        drift.observe(self._time, y, nominal_s)
+        if not drift.drifting():
+            return
+        own = drift.mean(self._time)
+        others = {name: other.mean(self._time) for name, other in self._drift.items() if name != source}
+        if any(mean is not None and (mean * own <= 0.0 or abs(mean) < WITNESS_RATIO * abs(own))
+               for mean in others.values()):
+            return
+        since = self._time - st.drift_time
+        if any(other != source and t >= since for other, (t, _) in self._last_rejected[Measures.HEADING].items()):
+            return  # another compass gated out meanwhile: the estimate is disputed, its mean unknown
+        for name in (source, *(name for name, mean in others.items() if mean is not None)):
+            self._drift[name].forget()
+            self._noise.pop(name, None)  # the raised R was the drift, not noise
+        self._reset_covariance(BIAS, st.initial_gyro_bias_std**2)
+        count = self.bias_relearned[source] = self.bias_relearned.get(source, 0) + 1
+        logger.warning("%s: innovations averaged %+.2f° over %.0f s on a steady course: the gyro's bias is "
+                       "re-learned (%d so far)", source, math.degrees(own), st.drift_time, count)
 
     def _other_source_accepted(self, measures: Measures, source: str, since: float) -> bool:
         return any(t >= since for other, t in self._last_accepted[measures].items() if other != source)

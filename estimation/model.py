@@ -72,6 +72,17 @@ class EstimatorSettings:
     # raised, by at most max_noise_scale (see adaptation.py).
     noise_adaptation_readings: int = 200
     max_noise_scale: float = 1e4
+    # A heading source whose innovations, averaged over drift_time (s) while the ship holds a
+    # course (|r̂| < drift_steady_rate), stand off zero by more than drift_sigmas·√S (S with the
+    # configured R) and drift_floor (rad) shows a drift of the gyro-integrated heading — a step in
+    # the gyro's bias, which the bias's slow random walk would take minutes to follow while the
+    # noise adaptation books the drift as compass noise: the bias's covariance is reset so that
+    # the compass teaches the new bias, and the learned noise of the sources is forgotten (it was
+    # the drift). drift_floor 0: off. See HeadingEstimator._watch_drift for the other compasses.
+    drift_time: float = 5.0
+    drift_sigmas: float = 3.0
+    drift_floor: float = math.radians(0.5)
+    drift_steady_rate: float = math.radians(0.5)
     # A single prediction longer than this (s) drops the state; the next heading re-initialises.
     max_prediction_gap: float = 60.0
     # Readings older than the state are retrodicted (latency); older than this (s) they are
@@ -121,6 +132,12 @@ class EstimatorSettings:
             value = getattr(self, name)
             if not value > 0.0:
                 raise ValueError(f"EstimatorSettings.{name} must be positive (inf: off), got {value!r}")
+        for name in ("drift_time", "drift_sigmas", "drift_steady_rate"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"EstimatorSettings.{name} must be positive and finite, got {value!r}")
+        if not (math.isfinite(self.drift_floor) and self.drift_floor >= 0.0):
+            raise ValueError(f"EstimatorSettings.drift_floor must be >= 0 (0: off) and finite, got {self.drift_floor!r}")
         for name in ("yaw_accel_noise", "disturbance_noise", "gyro_bias_noise"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):

@@ -116,11 +116,12 @@ def engaged_fast_boat(directory: Path, sea_state: int, extra: str = "", seed: in
     return _engaged(path, 40.0)
 
 
-def engaged_quiet(directory: Path, vessel: str, sea_state: int, extra: str = "") -> Rig:
+def engaged_quiet(directory: Path, vessel: str, sea_state: int, extra: str = "", estimator: str = "") -> Rig:
     """`vessel` in a seaway with no wind step and no course change (the profile's wave frequency
-    but the Mariner's), engaged (AUTO) 20 s in, 60 s on."""
+    but the Mariner's), engaged (AUTO) 20 s in, 60 s on. `estimator`: lines for `[estimator]`."""
     path = write_config(directory, vessel=vessel, sea_state=sea_state, extra=extra)
     text = path.read_text().replace("seed = 1\n", "seed = 1\nwind_rudder_deg = 0.0\ncourse_change_deg = 0.0\n")
+    text = text.replace("[estimator]\n", f"[estimator]\n{estimator}")
     if vessel != "mariner":
         text = text.replace("wave_frequency_rad_s = 0.95\n", "")
     path.write_text(text, encoding="utf-8")
