@@ -221,10 +221,10 @@ class EstimatorSection(_Strict):
         "The daemon uses the soft zone only while fewer than two listed compasses are healthy"
     )
     bias_drift_deg: float = Field(
-        0.5, ge=0, le=5, description="re-learn the rate gyro's bias when a compass's innovations, averaged over "
-        "5 s on a steady course (estimated turn under 0.5°/s), stand off by more than this and 3σ, deg; 0: off. "
-        "A step in a gyro's bias (a knock, a temperature change) otherwise runs the gyro-integrated heading off "
-        "the compass (0.3°/s: the Mariner 34° off course, the tanker circling, with the compass healthy)"
+        0.5, ge=0, le=5, description="re-learn the rate gyro's bias when a compass's innovation ramps on a steady "
+        "course: its 5 s mean past this and 3 × its own RMS for 2.5 s, and growing, deg; 0: off. A step in a "
+        "gyro's bias (a knock, a temperature change) otherwise runs the gyro-integrated heading off the compass "
+        "(0.3°/s: the Mariner 34° off course, the tanker circling, with the compass healthy)"
     )
     heading_noise_deg: float = Field(0.2, gt=0, le=20, description="heading measurement noise, deg")
     rate_noise_deg_s: float = Field(0.05, gt=0, le=10, description="rate gyro noise, deg/s")
@@ -474,6 +474,11 @@ class DaemonSection(_Strict):
         120.0, ge=0, le=600, description="with no valid heading but a healthy rate gyro: steer on the heading it "
                                         "dead-reckons up to this long (less if it is in doubt), then keep the rudder "
                                         "at the trim it went straight with (0: hold the rudder at once), s")
+    gyro_fault_rewind: bool = Field(
+        True, description="when the rate gyro is dropped for a frozen value or for disagreeing with the compass, "
+        "take the estimate back to before it went wrong and give it the compass and rudder readings since (what "
+        "the gyro pulled — the rate, the disturbance balancing it, the heading — is undone at once)"
+    )
     midships_after_s: float = Field(
         30.0, ge=0, le=600, description="with no valid heading and no dead reckoning (off, or no estimate): hold the "
                                         "rudder this long, then midships, s"

@@ -1,12 +1,14 @@
-"""The estimator taken back to before a frozen compass, and brought up to date on the rest.
+"""The estimator taken back to before a frozen compass or a faulty gyro, and brought up to date on the rest.
 
 A compass whose value freezes goes on pulling the estimate towards itself until its health calls
 it frozen (`alarms.frozen_time_s` later, 10 s): on a turning ship the estimate is left behind the
 true heading by most of that turn, and the gyro's bias has learned part of the turn as well. With
 no other compass the helm then dead-reckons on that estimate (steering_modes): the error is
-steered into the ship's course. This keeps checkpoints of the filter and the readings without a
-heading it was given since; on the verdict the filter goes back to the last checkpoint at or
-before the frozen run began and takes those readings again (the rate gyro, the rudder angle).
+steered into the ship's course. This keeps checkpoints of the filter and the readings it was given
+since; on the verdict the filter goes back to the last checkpoint at or before the frozen run began
+and takes those readings again but the headings (the rate gyro, the rudder angle). A rate gyro that
+sticks pulls the estimate the same way — the rate, and the disturbance estimate towards whatever
+balances the rudder the law winds on — and is taken back alike, without its rates.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ class EstimatorHistory:
             # The state was dropped (a long gap) or started afresh: nothing kept belongs to it.
             self._checkpoints.clear()
             self._readings.clear()
-        self._readings.extend((now, r) for r in readings if r.measures is not Measures.HEADING)
+        self._readings.extend((now, r) for r in readings)
         if not self._checkpoints or now - self._checkpoints[-1].time >= CHECKPOINT_INTERVAL_S:
             checkpoint = estimator.checkpoint()
             if checkpoint is not None:
@@ -57,10 +59,13 @@ class EstimatorHistory:
         while self._readings and self._readings[0][0] <= oldest:
             self._readings.popleft()
 
-    def rewind(self, estimator: HeadingEstimator, since: float, now: float) -> float | None:
+    def rewind(self, estimator: HeadingEstimator, since: float, now: float,
+               without: Measures | None = Measures.HEADING, bias_correction: float = 0.0) -> float | None:
         """Take the estimator back to its last checkpoint at or before `since` (or the oldest kept),
-        give it again the readings since, and predict to `now`. Returns the checkpoint's time (None:
-        nothing to go back to). The history starts over from here."""
+        move its gyro bias by `bias_correction` (a drift found), give it again the readings since but
+        those of the kind `without` (the frozen compass's headings; a faulty gyro's rates; None: all),
+        and predict to `now`. Returns the checkpoint's time (None: nothing to go back to). The history
+        starts over from here."""
         if not self._checkpoints:
             return None
         earlier = [c for c in self._checkpoints if c.time <= since]
@@ -69,12 +74,16 @@ class EstimatorHistory:
             log.warning("estimator taken back only to %.1f s, not to %.1f s (history %.0f s)",
                         checkpoint.time, since, self.span)
         estimator.restore(checkpoint)
-        replayed = [r for tick, r in self._readings if tick > checkpoint.time]
+        if bias_correction:
+            estimator.correct_bias(bias_correction)
+        replayed = [r for tick, r in self._readings if tick > checkpoint.time and r.measures is not without]
         for reading in replayed:
             estimator.update(reading, learn=False)
         estimator.predict(now)
-        log.warning("estimator taken back %.1f s, to before the frozen compass; %d readings given again",
-                    now - checkpoint.time, len(replayed))
+        cause = {Measures.HEADING: "the frozen compass", Measures.RATE: "the faulty rate gyro"}.get(
+            without, "the gyro's bias moved")  # type: ignore[arg-type]
+        log.warning("estimator taken back %.1f s, to before %s; %d readings given again",
+                    now - checkpoint.time, cause, len(replayed))
         self._checkpoints.clear()
         self._readings.clear()
         return checkpoint.time

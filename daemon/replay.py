@@ -91,6 +91,7 @@ LATER_KEYS: dict[tuple[str, str], Any] = {
     ("lags", "magnetic_card_s"): 0.0,             # the error filters knew no card lag (they were not there either)
     ("lags", "magnetic_card_compensation"): "off",  # the magnetic heading was taken as the card read it
     ("daemon", "dead_reckoning_s"): 0.0,          # a heading loss held the rudder at once
+    ("daemon", "gyro_fault_rewind"): False,        # a gyro dropped left what it had pulled in the estimate
     ("estimator", "bias_drift_deg"): 0.0,         # a compass's drifting innovations only raised its R
 }
 

@@ -31,15 +31,19 @@ from minorsky.daemon.recording import TickRecording, new_run_id, open_recorder, 
 from minorsky.daemon.snapshot import AutopilotLimits, TickSnapshot
 from minorsky.daemon.sources import ReadingMapper
 from minorsky.daemon.stability import UnstableGainsError, check_gains_or_raise
-from minorsky.daemon.supervision import Supervisor, alarm_limits
+from minorsky.daemon.gyro_check import PERSISTENCE_S, WINDOW_S
+from minorsky.daemon.supervision import RATE_SOURCE, Supervisor, alarm_limits
 from minorsky.daemon.timing import LoopTiming
 from minorsky.drivers.nmea0183.output import AlarmState, NmeaOutput, autopilot_sentences
 from minorsky.daemon.track import RadioTrack
 from minorsky.drivers.base import RawReading
-from minorsky.estimation.health import FROZEN_VALUE
+from minorsky.estimation.health import DISAGREES, FROZEN_VALUE
 from minorsky.estimation.readings import Measures, Reading
 
 log = logging.getLogger(__name__)
+# A gyro found to disagree with the compass went wrong about this long before the verdict: the
+# mismatch must stand past its limit for PERSISTENCE_S, and it spans a window of WINDOW_S.
+GYRO_CHECK_EVIDENCE_S = PERSISTENCE_S + WINDOW_S
 
 TIME_QUANTUM_S = 0.001  # daemon times on a 1 ms grid: intervals repeat, so the filter's
                         # discretisation cache hits instead of an expm per reading
@@ -151,6 +155,8 @@ class Daemon:
         config = self.assembly.config
         self.supervisor = Supervisor(config, self.assembly.profile)
         self.estimator_history = EstimatorHistory.for_frozen_time(config.alarms.frozen_time_s)
+        self._rate_was_valid = False
+        self._drift_taken_back = -math.inf  # the latest found drift's time the estimate was taken back for
         self.last_tick_duration: float | None = None
         self.last_tick_end = self.clock()
         self._stall_watch: threading.Thread | None = None
@@ -546,6 +552,33 @@ class Daemon:
             return  # no dead reckoning to steer by it (and recordings from before both replay as made)
         self.estimator_history.rewind(self.assembly.loop.estimator, since, now)
 
+    def _take_back_a_gyro_drift(self, now: float) -> None:
+        """The estimator found a step in the gyro's bias this tick: it is taken back to before the step
+        with the bias moved as found, and given the readings since (the rudder the law wound on against
+        the gyro's turn is then known at once for what it does)."""
+        found = self.assembly.loop.estimator.drift_found
+        if found is None or found.time <= self._drift_taken_back:
+            return
+        self._drift_taken_back = found.time
+        self.estimator_history.rewind(self.assembly.loop.estimator, found.since, now, without=None,
+                                      bias_correction=found.correction)
+
+    def _take_back_a_faulty_gyro(self, now: float) -> None:
+        """The rate gyro is dropped for a frozen value or for disagreeing with the compass: what it
+        pulled meanwhile (the rate, the disturbance it was balanced by, the heading) is taken back
+        to before it went wrong, and the compass and rudder readings since are given again."""
+        status = self.supervisor.statuses.get(RATE_SOURCE)
+        if status is None or not self.assembly.config.daemon.gyro_fault_rewind:
+            return
+        if status.reason == FROZEN_VALUE:
+            since = self.supervisor.health[RATE_SOURCE].unchanged_since
+        elif status.reason == DISAGREES and status.since is not None:
+            since = status.since - GYRO_CHECK_EVIDENCE_S
+        else:
+            return  # silent or flagged invalid: its readings did not reach the estimate
+        if since is not None:
+            self.estimator_history.rewind(self.assembly.loop.estimator, since, now, without=Measures.RATE)
+
     def orders_the_law(self) -> bool:
         """The gear is given the law's order this tick: a valid heading, or dead reckoning on the rate gyro."""
         return self.no_heading_since is None or self.no_heading_action == steering_modes.DEAD_RECKONING
@@ -577,6 +610,9 @@ class Daemon:
         # gives α, α', α''.
         supervisor = self.supervisor
         rate_valid = supervisor.rate_valid()
+        if self._rate_was_valid and not rate_valid:
+            self._take_back_a_faulty_gyro(now)
+        self._rate_was_valid = rate_valid
         card = supervisor.card = loop.mapper.card
         if card is not None:
             # The card's lag is taken out with the gyro only while its health trusts it (from the next
@@ -599,6 +635,7 @@ class Daemon:
                     and (r.measures is not Measures.RATE or rate_valid)]
         result = loop.tick_readings(now, dt, readings)
         self.estimator_history.record(now, loop.estimator, readings)
+        self._take_back_a_gyro_drift(now)
         self.last_result = result
         steering_modes.steer(self, now, result)
         if (self._restart_alarm and self.mode is not Mode.STANDBY

@@ -40,6 +40,11 @@ class NoiseScale:
         matched = (self._innovation_sq - self._predicted) / nominal_var
         self.scale = min(self._max_scale, max(1.0, matched))
 
+    def restart(self, scale: float) -> None:
+        """Set the scale and start the averages over from a filter consistent with it."""
+        self.scale = min(self._max_scale, max(1.0, scale))
+        self._innovation_sq = None
+
 
 class WaveTracker:
     """Online estimate of the wave model's ω0 and σ_w from what the low-frequency model leaves.
@@ -142,59 +147,3 @@ class _Moments:
         a = min(1.0, dt / var_time)
         self._var_sum += a * (deviation * deviation - self._var_sum)
         self._var_weight += a * (1.0 - self._var_weight)
-
-
-
-class HeadingDrift:
-    """A heading source's innovations averaged while the ship holds a course: a mean that stands
-    clear of zero for long is a drift of the gyro-integrated heading (a step in the gyro's bias:
-    ψ̂ runs off at Δb while the gyro is trusted), not noise (zero mean) and not a wave (its mean
-    over `time_constant` swings about zero and changes sign every half period).
-
-    y and S are averaged exponentially in time, bias-corrected for the start as in `_Moments`. The
-    verdict: |ȳ| > max(sigmas·√S̄, floor), of one sign, without a break for half `time_constant` —
-    after a first full `time_constant` of steady readings. A 3° wave residual of 8 s (more than a
-    wave filter leaves) swings ȳ by 0.75°, past a 0.6° limit for 1.6 s of each half period."""
-
-    __slots__ = ("_time_constant", "_sigmas", "_floor", "_time", "_since", "_mean_sum", "_s_sum", "_weight",
-                 "_past")
-
-    def __init__(self, time_constant: float, sigmas: float, floor: float) -> None:
-        self._time_constant = time_constant
-        self._sigmas = sigmas
-        self._floor = floor
-        self.forget()
-
-    def forget(self) -> None:
-        self._time: float | None = None
-        self._since = 0.0
-        self._mean_sum = self._s_sum = self._weight = 0.0
-        self._past: tuple[float, float] | None = None  # (since when ȳ is past the limit, its sign)
-
-    def observe(self, time: float, innovation: float, s: float) -> None:
-        """One innovation y (rad) with its S (rad²)."""
-        if self._time is None:
-            self._time = self._since = time
-            dt = 0.0
-        else:
-            dt = max(0.0, time - self._time)
-            self._time = max(self._time, time)
-        a = min(1.0, max(dt, 0.01) / self._time_constant)  # the first reading: the weight of 10 ms
-        self._mean_sum += a * (innovation - self._mean_sum)
-        self._s_sum += a * (s - self._s_sum)
-        self._weight += a * (1.0 - self._weight)
-        mean = self._mean_sum / self._weight
-        limit = max(self._sigmas * math.sqrt(self._s_sum / self._weight), self._floor)
-        if self._time - self._since < self._time_constant or abs(mean) <= limit:
-            self._past = None
-        elif self._past is None or self._past[1] * mean < 0.0:
-            self._past = (self._time, mean)
-
-    def mean(self, now: float) -> float | None:
-        """ȳ (rad), if the readings are recent (within `time_constant` of `now`); else None."""
-        if self._time is None or now - self._time > self._time_constant:
-            return None
-        return self._mean_sum / self._weight
-
-    def drifting(self) -> bool:
-        return self._past is not None and self._time - self._past[0] >= 0.5 * self._time_constant

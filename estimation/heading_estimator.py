@@ -36,11 +36,13 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .adaptation import HeadingDrift, NoiseScale, WaveTracker
+from .adaptation import NoiseScale, WaveTracker
+from .bias_drift import HeadingDrift, holding_a_course
 from .angles import TWO_PI, wrap_2pi
 from .discretisation import (
     BIAS, DIST, PSI, RATE, WAVE, WAVE_RATE, DelayedRow, DiscreteModel, DiscreteStep, measurement_indices,
@@ -57,6 +59,16 @@ WITNESS_RATIO = 1.0 / 3.0   # a witness rejected by less than this share of the 
 
 _INPUT_RESULT = UpdateResult(accepted=True, innovation=None, nis=None)
 _NOT_USED = UpdateResult(accepted=False, innovation=None, nis=None)
+
+
+@dataclass(frozen=True, slots=True)
+class BiasDrift:
+    """A drift found (`HeadingEstimator.drift_found`): at `time`, from a compass's innovations that
+    began to ramp about `since`; the gyro's bias was moved by `correction` (rad/s) and re-learned."""
+
+    time: float
+    since: float
+    correction: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,7 +118,9 @@ class HeadingEstimator(KalmanKernel):
         self._take_next: tuple[str, float] | None = None
         self._noise: dict[str, NoiseScale] = {}
         self._drift: dict[str, HeadingDrift] = {}
+        self._gyro_readings: deque[tuple[float, float]] = deque()  # (time, rad/s) over HeadingDrift.SLOPE_S
         self.bias_relearned: dict[str, int] = {}
+        self.drift_found: BiasDrift | None = None  # the latest (the daemon takes the estimate back to its `since`)
         self._waves: WaveTracker | None = None
         if self.settings.wave_filter and self.settings.wave_adaptation:
             s = self.settings
@@ -159,6 +173,15 @@ class HeadingEstimator(KalmanKernel):
                                    {m: dict(d) for m, d in self._last_accepted.items()},
                                    {m: dict(d) for m, d in self._last_rejected.items()})
 
+    def correct_bias(self, correction: float) -> None:
+        """Move the gyro's bias estimate by `correction` (rad/s) and make its variance at least that
+        correction's square, so the readings that follow can still move it (a drift found, replayed)."""
+        if self._x is None or self._P is None:
+            return
+        self._x[BIAS] += correction
+        self._P[BIAS, BIAS] = max(self._P.item(BIAS, BIAS), min(self.settings.initial_gyro_bias_std**2,
+                                                               (0.5 * correction) ** 2))
+
     def restore(self, checkpoint: EstimatorCheckpoint) -> None:
         """Go back to a checkpoint's state; readings since must be given again (`update(..., learn=False)`)."""
         self._x, self._P = checkpoint.state.copy(), checkpoint.covariance.copy()
@@ -167,6 +190,7 @@ class HeadingEstimator(KalmanKernel):
         self._reject_run = dict(checkpoint.reject_runs)
         self._last_accepted = {m: dict(d) for m, d in checkpoint.last_accepted.items()}
         self._last_rejected = {m: dict(d) for m, d in checkpoint.last_rejected.items()}
+        self._drift.clear()  # the innovations averaged since the checkpoint are not this state's
 
     def update(self, reading: Reading, *, learn: bool = True) -> UpdateResult:
         """Predict to reading.time, then use the reading (see the module docstring).
@@ -219,11 +243,12 @@ class HeadingEstimator(KalmanKernel):
             noise.observe(y, s - var, nominal, s)
         nis = y * y / s
         nominal_s = s - var + nominal  # S with the configured R: the drift is judged against it
+        if measures is Measures.RATE and self.settings.drift_floor > 0.0:
+            self._gyro_readings.append((reading.time, value))
         if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
             if measures is Measures.HEADING and learn and self.settings.drift_floor > 0.0:
-                # At the gate's edge: a drift's innovations grow past it; a compass's jump is re-acquired
-                # after `reacquire_after` of them, too few to move the mean past the limit.
-                self._watch_drift(source, math.copysign(math.sqrt(self.settings.gate * s), y), nominal_s)
+                # A drift's innovations ramp on past the gate; the monitor clips them (a jump's too).
+                self._watch_drift(source, value, y, nominal_s)
             self._count(self.rejected, source, learn)
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
             self._last_rejected[measures][source] = (self._time, abs(y))
@@ -243,7 +268,7 @@ class HeadingEstimator(KalmanKernel):
         self._correct(measures, y, s, var)
         self._accepted(measures, source)
         if measures is Measures.HEADING and learn and self.settings.drift_floor > 0.0:
-            self._watch_drift(source, y, nominal_s)
+            self._watch_drift(source, value, y, nominal_s)
         if downweighted and run is not None:
             # A run that began with a rejected reading goes on while the readings stay past the soft
             # gate: a sensor's jump whose R the noise adaptation has since raised is still a jump, and
@@ -302,6 +327,7 @@ class HeadingEstimator(KalmanKernel):
             diagonal.extend(stationary_wave_covariance(s))
         self._x = x
         self.generation += 1
+        self._drift.clear()  # a new state: its innovations start afresh
         self._P = np.diag(diagonal)
         self._time = reading.time
         self._accepted(Measures.HEADING, reading.source)
@@ -359,20 +385,33 @@ class HeadingEstimator(KalmanKernel):
             noise = self._noise[source] = NoiseScale(s.noise_adaptation_readings, s.max_noise_scale, s.soft_gate)
         return noise
 
-    def _watch_drift(self, source: str, y: float, nominal_s: float) -> None:
-        """A heading source's innovations with a mean on a steady course: re-learn the gyro's bias
-        (see EstimatorSettings.drift_time) — if every other heading source read lately drifts the
-        same way, and none was gated out meanwhile. Two compasses a few degrees apart pull ψ̂ between
-        them: their means are of opposite signs, which is their dispute (the heading monitor's), not
-        the gyro's."""
+    def _gyro_turn(self) -> float | None:
+        """The turn the gyro says over the last SLOPE_S (its mean reading less b̂; rad/s): over the same
+        interval as the compass's own turn, the wave yaw is in both alike. None without readings."""
+        readings = self._gyro_readings
+        while readings and self._time - readings[0][0] > HeadingDrift.SLOPE_S:
+            readings.popleft()
+        if len(readings) < 2 or readings[-1][0] - readings[0][0] < 0.5 * HeadingDrift.SLOPE_S:
+            return None
+        return sum(value for _, value in readings) / len(readings) - self._x.item(BIAS)
+
+    def _watch_drift(self, source: str, value: float, y: float, nominal_s: float) -> None:
+        """A heading source's innovation ramping on a steady course: re-learn the gyro's bias (see
+        EstimatorSettings.drift_time, bias_drift.HeadingDrift) — if every other heading source read
+        lately drifts the same way, and none was gated out meanwhile. Two compasses a few degrees apart
+        pull ψ̂ between them: their means are of opposite signs, which is their dispute (the heading
+        monitor's), not the gyro's."""
         st = self.settings
         drift = self._drift.get(source)
         if drift is None:
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
-        if abs(self._x.item(RATE)) >= st.drift_steady_rate:  # a turn: a card's lag, not a drift
-            drift.forget()
+        drift.heading(self._time, value)
+        compass_rate = drift.compass_rate()
+        if compass_rate is None or not holding_a_course(self._x.item(RATE), compass_rate, st.drift_steady_rate):
+            drift.forget(spread=False)  # a turn: a card's lag, not a drift
             return
-        drift.observe(self._time, y, nominal_s)
+        noise = self._noise.get(source)
+        drift.observe(self._time, y, nominal_s, 1.0 if noise is None else noise.scale)
         if not drift.drifting():
             return
         own = drift.mean(self._time)
@@ -383,13 +422,33 @@ class HeadingEstimator(KalmanKernel):
         since = self._time - st.drift_time
         if any(other != source and t >= since for other, (t, _) in self._last_rejected[Measures.HEADING].items()):
             return  # another compass gated out meanwhile: the estimate is disputed, its mean unknown
+        # The bias is moved by what the estimate's turn exceeds the compass's by (over SLOPE_S, the wave
+        # yaw's rate in it), and its uncertainty made as large as that and the innovation's ramp say —
+        # not the start-up value.
+        ramp, began = drift.ramp_rate(), drift.since - st.drift_time  # ȳ lags the ramp by its averaging time
+        gyro_turn = self._gyro_turn()
+        correction = 0.0 if gyro_turn is None else gyro_turn - compass_rate
+        self._x[BIAS] += correction
+        bias_var = min(st.initial_gyro_bias_std**2,
+                       max(self._P.item(BIAS, BIAS), (0.5 * correction) ** 2, (2.0 * ramp) ** 2))
         for name in (source, *(name for name, mean in others.items() if mean is not None)):
-            self._drift[name].forget()
-            self._noise.pop(name, None)  # the raised R was the drift, not noise
-        self._reset_covariance(BIAS, st.initial_gyro_bias_std**2)
+            monitor = self._drift[name]
+            noise = self._noise.get(name)
+            if noise is not None:  # what the drift raised the compass's R by is taken back
+                noise.restart(min(noise.scale, monitor.noise_scale_before))
+            monitor.forget(spread=False)
+        self._reset_covariance(BIAS, bias_var)
+        # And the heading the gyro carried off is handed back to the compass at once: left to the bias,
+        # the offset gathered so far is explained by a bias past the step (0.3°/s overshot to 1.2°/s).
+        self._reset_covariance(PSI, st.initial_heading_std**2)
+        # So is the disturbance, which took up the rudder the law wound on against a turn that was the
+        # gyro's: left, the estimate says the ship does not answer its rudder and the law winds on.
+        self._reset_covariance(DIST, st.initial_disturbance_std**2)
+        self.drift_found = BiasDrift(self._time, began, correction)
         count = self.bias_relearned[source] = self.bias_relearned.get(source, 0) + 1
-        logger.warning("%s: innovations averaged %+.2f° over %.0f s on a steady course: the gyro's bias is "
-                       "re-learned (%d so far)", source, math.degrees(own), st.drift_time, count)
+        logger.warning("%s: innovations ramping to a mean of %+.2f° on a steady course (%.2f°/s): the gyro's "
+                       "bias is re-learned, from %+.3f°/s by %+.3f°/s (%d so far)", source, math.degrees(own),
+                       math.degrees(ramp), math.degrees(self._x.item(BIAS) - correction), math.degrees(correction), count)
 
     def _other_source_accepted(self, measures: Measures, source: str, since: float) -> bool:
         return any(t >= since for other, t in self._last_accepted[measures].items() if other != source)

@@ -72,17 +72,17 @@ class EstimatorSettings:
     # raised, by at most max_noise_scale (see adaptation.py).
     noise_adaptation_readings: int = 200
     max_noise_scale: float = 1e4
-    # A heading source whose innovations, averaged over drift_time (s) while the ship holds a
-    # course (|r̂| < drift_steady_rate), stand off zero by more than drift_sigmas·√S (S with the
-    # configured R) and drift_floor (rad) shows a drift of the gyro-integrated heading — a step in
-    # the gyro's bias, which the bias's slow random walk would take minutes to follow while the
-    # noise adaptation books the drift as compass noise: the bias's covariance is reset so that
-    # the compass teaches the new bias, and the learned noise of the sources is forgotten (it was
-    # the drift). drift_floor 0: off. See HeadingEstimator._watch_drift for the other compasses.
+    # A step in the gyro's bias (bias_drift.py): a heading source's innovation that ramps while
+    # the ship holds a course (by the estimate or by the compass: the slower turns under
+    # drift_steady_rate) — its mean over drift_time past max(drift_sigmas × its own RMS over 60 s,
+    # drift_floor rad) for half drift_time, and growing — moves the bias by the gyro's turn less the
+    # compass's, resets the covariances of the bias, ψ and the disturbance, and takes back the
+    # source's noise scale to what it was before (`drift_found`; the daemon then replays from before
+    # the ramp with the bias moved). drift_floor 0: off.
     drift_time: float = 5.0
     drift_sigmas: float = 3.0
     drift_floor: float = math.radians(0.5)
-    drift_steady_rate: float = math.radians(0.5)
+    drift_steady_rate: float = math.radians(0.25)
     # A single prediction longer than this (s) drops the state; the next heading re-initialises.
     max_prediction_gap: float = 60.0
     # Readings older than the state are retrodicted (latency); older than this (s) they are

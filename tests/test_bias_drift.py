@@ -1,9 +1,10 @@
 """A step in the rate gyro's bias, with the compass healthy: the estimator re-learns the bias from the
-compass's drifting innovations (estimation.adaptation.HeadingDrift, HeadingEstimator._watch_drift)
+compass's drifting innovations (estimation.bias_drift.HeadingDrift, HeadingEstimator._watch_drift)
 instead of booking the drift as compass noise and following the gyro off course."""
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from minorsky.estimation import EstimatorSettings, HeadingEstimator
-from minorsky.estimation.adaptation import HeadingDrift
+from minorsky.estimation.bias_drift import HeadingDrift
 from minorsky.estimation.angles import wrap_2pi, wrap_pi
 from minorsky.estimation.readings import Measures, Reading
 
@@ -26,47 +27,69 @@ def _drift(time_constant: float = 5.0) -> HeadingDrift:
     return HeadingDrift(time_constant, sigmas=3.0, floor=math.radians(0.5))
 
 
-def test_a_lasting_mean_past_the_floor_and_three_sigma_is_a_drift() -> None:
-    s = math.radians(0.2) ** 2
+NOISE = math.radians(0.2)
+
+
+def _verdicts(innovation, seconds: float, seed: int = 3, rate_hz: float = 10.0) -> list[float]:
+    """Times (s) of the verdicts over `seconds` of `innovation(t)` (rad) plus 0.2° of noise, the
+    first 20 s noise alone (the RMS and the mean settle: no verdict before 15 s)."""
+    rng = np.random.default_rng(seed)
     drift = _drift()
-    for k in range(75):  # 7.4 s of a 1° mean: past the limit for 2.4 s, after the first 5 s
-        drift.observe(0.1 * k, math.radians(1.0), s)
-        assert not drift.drifting()
-    drift.observe(7.5, math.radians(1.0), s)
-    assert drift.drifting()
-    assert drift.mean(10.0) == pytest.approx(math.radians(1.0))
-    assert drift.mean(15.1) is None  # not read for longer than the averaging time: no say
+    verdicts = []
+    for k in range(int(seconds * rate_hz)):
+        t = k / rate_hz
+        drift.observe(t, (innovation(t) if t >= 20.0 else 0.0) + NOISE * rng.standard_normal(), NOISE**2)
+        if drift.drifting():
+            verdicts.append(t)
+    return verdicts
+
+
+def test_a_ramping_innovation_is_a_drift_and_its_rate_is_measured() -> None:
+    """A gyro's bias step: ψ̂ runs off the compass, the innovation ramps (here 0.2°/s)."""
+    verdicts = _verdicts(lambda t: math.radians(0.2) * (t - 20.0), 40.0)
+    assert verdicts and 20.0 + 5.0 < verdicts[0] < 20.0 + 12.0
+    drift = _drift()
+    for k in range(300):
+        drift.observe(0.1 * k, math.radians(0.2) * max(0.0, 0.1 * k - 20.0), NOISE**2)
+    assert drift.drifting() and drift.since is not None
+    assert math.degrees(drift.ramp_rate()) == pytest.approx(0.2, rel=0.3)
+    assert drift.mean(29.9) is not None and drift.mean(35.0) is None  # not read for 5 s: no say
     drift.forget()
-    assert not drift.drifting() and drift.mean(10.0) is None
-    for k in range(80):  # a mean that turns over resets the time past the limit
-        drift.observe(0.1 * k, math.radians(1.0 if k < 72 else -30.0), s)
-    assert not drift.drifting()
+    assert not drift.drifting() and drift.mean(29.9) is None
 
 
-def test_noise_a_wave_and_a_small_mean_are_not_a_drift() -> None:
-    s = math.radians(0.2) ** 2
-    rng = np.random.default_rng(3)
-    cases = {
-        "noise of 3σ": lambda t: 3.0 * math.sqrt(s) * rng.standard_normal(),
-        "a 3° wave of 8 s": lambda t: math.radians(3.0) * math.sin(2.0 * math.pi * t / 8.0),
-        "a mean of 0.4°": lambda t: math.radians(0.4),
-    }
-    for name, innovation in cases.items():
-        drift = _drift()
-        verdicts = []
-        for k in range(600):
-            drift.observe(0.1 * k, innovation(0.1 * k), s)
-            verdicts.append(drift.drifting())
-        assert not any(verdicts), name
-    # A mean past the floor and 3√S is one; a mean under 3√S is not.
+@pytest.mark.parametrize(("name", "innovation"), [
+    ("noise alone", lambda t: 0.0),
+    ("a 3° wave residual of 8 s", lambda t: math.radians(3.0) * math.sin(2.0 * math.pi * t / 8.0)),
+    ("a compass's 1.6° step", lambda t: math.radians(1.6)),
+    ("a compass's 1.6° step the filter takes up over 20 s", lambda t: math.radians(1.6) * math.exp(-(t - 20.0) / 20.0)),
+    ("a compass's 30° jump", lambda t: math.radians(30.0)),
+    ("a coarse compass's 2° steps", lambda t: math.radians(2.0) * (math.floor(t / 7.0) % 2)),
+])
+def test_what_does_not_ramp_is_not_a_drift(name: str, innovation) -> None:
+    assert not _verdicts(innovation, 120.0), name
+
+
+def test_the_limit_is_the_innovations_own_spread_and_a_turn_keeps_it() -> None:
+    """A compass noisier than configured (a fluxgate's 1° against 0.2°): its RMS, not S, sets the limit."""
+    rng = np.random.default_rng(4)
     drift = _drift()
-    for k in range(101):
-        drift.observe(0.1 * k, math.radians(0.7), s)
+    for k in range(900):
+        drift.observe(0.1 * k, math.radians(1.0) * rng.standard_normal(), NOISE**2)
+    assert math.degrees(drift.limit) == pytest.approx(3.0, rel=0.2)
+    drift.forget(spread=False)
+    assert math.degrees(drift.limit) == pytest.approx(3.0, rel=0.2)
+    drift.forget()
+    assert drift.limit == pytest.approx(math.radians(0.5))  # the floor, until something is read
+
+
+def test_a_gap_starts_the_watch_over() -> None:
+    drift = _drift()
+    for k in range(300):
+        drift.observe(0.1 * k, math.radians(0.2) * max(0.0, 0.1 * k - 20.0), NOISE**2)
     assert drift.drifting()
-    wide = _drift()
-    for k in range(101):  # S of (1°)²: 3σ is 3°, above a 2° mean
-        wide.observe(0.1 * k, math.radians(2.0), math.radians(1.0) ** 2)
-    assert not wide.drifting()
+    drift.observe(36.0, math.radians(3.0), NOISE**2)  # 6 s without a reading
+    assert not drift.drifting() and drift.since is None
 
 
 def _bias_step(settings: EstimatorSettings, step: float) -> tuple[HeadingEstimator, float]:
@@ -128,19 +151,29 @@ def test_two_compasses_apart_are_a_dispute_not_a_drift() -> None:
     assert math.degrees(both.estimate().gyro_bias) == pytest.approx(0.33, abs=0.03)
 
 
-def test_a_steady_turn_by_a_lagging_compass_is_not_a_drift() -> None:
-    """A card 2 s behind in a 1°/s turn reads 2° short for as long as the turn lasts."""
-    model_rate = math.radians(1.0)
-    rudder = model_rate / MODEL.K  # the steady turn's rudder (n1 = 1)
-    est = HeadingEstimator(MODEL)
+def _turn_read_by_a_lagging_card(settings: EstimatorSettings, lag: float = 3.0) -> HeadingEstimator:
+    """Straight for 60 s, then a rudder step into a turn of 1°/s (T = 20 s); the compass a card `lag`
+    s behind (first order): its innovation ramps up with the turn, and comes back after it."""
+    est = HeadingEstimator(MODEL, settings)
     rng = np.random.default_rng(6)
-    for k in range(int(round(300.0 / 0.05))):
+    heading = card = 1.0
+    rate = 0.0
+    final_rate = math.radians(1.0)
+    for k in range(int(round(180.0 / 0.05))):
         t = k * 0.05
+        rudder = final_rate / MODEL.K if 60.0 <= t < 150.0 else 0.0
+        rate += 0.05 * (MODEL.K * rudder - rate) / MODEL.T
+        heading += 0.05 * rate
+        card += 0.05 * (heading - card) / lag
         if k % 2 == 0:
             est.update(Reading("rudder", Measures.RUDDER_ANGLE, rudder, t))
-            lagged = 1.0 + model_rate * (t - 2.0) + math.radians(0.1) * rng.standard_normal()
-            est.update(Reading("gyrocompass", Measures.HEADING, wrap_2pi(lagged), t))
-        est.update(Reading("rate_gyro", Measures.RATE, model_rate + BIAS + math.radians(0.03) * rng.standard_normal(), t))
+            est.update(Reading("gyrocompass", Measures.HEADING, wrap_2pi(card + NOISE * rng.standard_normal()), t))
+        est.update(Reading("rate_gyro", Measures.RATE, rate + BIAS + math.radians(0.03) * rng.standard_normal(), t))
+    return est
+
+
+def test_a_turn_read_by_a_lagging_card_is_not_a_drift() -> None:
+    est = _turn_read_by_a_lagging_card(EstimatorSettings())
     assert not est.bias_relearned
     assert abs(math.degrees(est.estimate().gyro_bias) - 0.03) < 0.05
 
@@ -152,20 +185,27 @@ def test_settings_reject_a_nonsense_drift_check() -> None:
         EstimatorSettings(drift_time=0.0)
 
 
-@pytest.mark.parametrize(("vessel", "drift_deg", "limit"), [("tanker", 0.5, 5.0), ("tanker", 0.0, None)])
-def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, vessel: str, drift_deg: float,
-                                                              limit: float | None) -> None:
-    """Fake-clock daemon, SS4: the gyro's bias steps by 0.3°/s, the gyrocompass stays healthy."""
+@pytest.mark.parametrize(("vessel", "step_deg_s", "drift_deg"), [
+    ("tanker", 0.3, 0.5), ("mariner", -1.0, 0.5), ("tanker", 0.3, 0.0), ("mariner", -1.0, 0.0)])
+def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, caplog: pytest.LogCaptureFixture,
+                                                              vessel: str, step_deg_s: float, drift_deg: float) -> None:
+    """Fake-clock daemon, SS4: the gyro's bias steps, the gyrocompass stays healthy. The drift found,
+    the daemon takes the estimate back to before it with the bias moved (daemon/runtime.py)."""
     rig = engaged_quiet(tmp_path, vessel, 4, estimator=f"bias_drift_deg = {drift_deg}\n")
     start = rig.true_heading_deg()
-    rig.filters.append(lambda source, value: value + STEP if source == "rate_gyro" else value)
+    step = math.radians(step_deg_s)
+    rig.filters.append(lambda source, value: value + step if source == "rate_gyro" else value)
     worst = 0.0
-    for _ in range(200):
-        rig.step(1.0)
-        worst = max(worst, abs(rig.true_heading_deg() - start))
-    relearned = rig.daemon.assembly.loop.estimator.bias_relearned
-    if limit is not None:
-        assert set(relearned) == {"gyrocompass"} and relearned["gyrocompass"] <= 2 and worst < limit
-        assert rig.status("gyrocompass").healthy
-    else:  # the contrast: the old estimator let the tanker run off (and circle, given time)
-        assert not relearned and worst > 30.0
+    with caplog.at_level(logging.WARNING, logger="minorsky.daemon.estimator_history"):
+        for _ in range(200):
+            rig.step(1.0)
+            worst = max(worst, abs(rig.true_heading_deg() - start))
+    estimator = rig.daemon.assembly.loop.estimator
+    taken_back = [r for r in caplog.records if "the gyro's bias moved" in r.getMessage()]
+    if drift_deg > 0.0:
+        assert estimator.bias_relearned == {"gyrocompass": 1} and len(taken_back) == 1
+        assert worst < 4.0  # measured 0.5° (tanker), 2.9° (Mariner)
+        assert math.degrees(estimator.estimate().gyro_bias) == pytest.approx(0.03 + step_deg_s, abs=0.05)
+        assert rig.status("gyrocompass").healthy and rig.status("rate_gyro").healthy
+    else:  # the contrast: the old estimator let the ship run off (and circle, given time)
+        assert not estimator.bias_relearned and not taken_back and worst > 30.0

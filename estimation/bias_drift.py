@@ -1,0 +1,164 @@
+"""A step in the rate gyro's bias, found from a compass's innovations (HeadingEstimator._watch_drift).
+
+The bias's random walk follows a step in minutes; meanwhile ψ̂, integrated from the biased gyro,
+runs off the compass, and covariance matching (adaptation.NoiseScale) books the growing one-way
+innovation as compass noise, so the estimate follows the gyro: with the compass healthy a 0.3°/s step
+took the Mariner 34° off course and the tanker circling. `HeadingDrift` watches one compass's
+innovations for the ramp such a step makes; `holding_a_course` says when to watch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from .angles import wrap_pi
+
+__all__ = ["GROWTH_SHARE", "HeadingDrift", "holding_a_course"]
+
+GROWTH_SHARE = 0.6   # of the limit, the fast mean's growth a drift needs (its noise is ~0.15 of it)
+
+
+class HeadingDrift:
+    """A heading source's innovations watched while the ship holds a course (`holding_a_course`), for
+    a drift of the gyro-integrated heading — a step in the gyro's bias, after which ψ̂ runs off the
+    compass at about Δb while the gyro is trusted, so the innovation *ramps*.
+
+    Three averages in time: the mean ȳ over `time_constant` (exponential, bias-corrected for its
+    start as in adaptation._Moments), a fast mean over the last FAST_S (a box: an exponential one
+    creeps towards a jump's value for seconds, which reads as growth), and the innovations' RMS over
+    SPREAD_S. The RMS sets the limit max(sigmas·RMS, floor); it is fed clipped at twice itself and not
+    while ȳ is past half the limit or the fast mean past it (a drift must not raise its own bar). ȳ is
+    fed clipped at twice the limit (a jump counts as no more). The verdict: ȳ past the limit, of one
+    sign, for half `time_constant` (after a first `time_constant` of steady readings and 15 s of the
+    RMS), and the fast mean grown meanwhile by more than GROWTH_SHARE of the limit in ȳ's direction.
+    Not drifts: noise (zero mean); a wave (ȳ swings about zero); a noisy or lagging card (its RMS
+    raises the limit); a compass's step or jump, a coarse compass's resolution steps (the innovation
+    stays or decays, it does not grow). A gap longer than `time_constant` starts over."""
+
+    FAST_S = 2.0
+    SLOPE_S = 3.0
+    SPREAD_S = 60.0
+    SPREAD_WARM_S = 10.0   # s of RMS before any verdict (with the mean's own time_constant): 15 s
+
+    __slots__ = ("_time_constant", "_sigmas", "_floor", "_time", "_since", "_mean_sum", "_weight", "_fast",
+                 "_square_sum", "_square_weight", "_spread_since", "_past", "_noise_scale_before", "_headings",
+                 "_recent", "_recent_sum")
+
+    def __init__(self, time_constant: float, sigmas: float, floor: float) -> None:
+        self._time_constant = time_constant
+        self._sigmas = sigmas
+        self._floor = floor
+        self._headings: deque[tuple[float, float]] = deque()  # (time, reading) over the last SLOPE_S
+        self.forget()
+
+    def heading(self, time: float, value: float) -> None:
+        """The source's reading (rad), for its own rate of turn."""
+        self._headings.append((time, value))
+        while self._headings and time - self._headings[0][0] > self.SLOPE_S:
+            self._headings.popleft()
+
+    def compass_rate(self) -> float | None:
+        """The source's turn over the last SLOPE_S (rad/s); None before half of that is read."""
+        if len(self._headings) < 2:
+            return None
+        (t0, v0), (t1, v1) = self._headings[0], self._headings[-1]
+        if t1 - t0 < 0.5 * self.SLOPE_S:
+            return None
+        return wrap_pi(v1 - v0) / (t1 - t0)
+
+    def forget(self, spread: bool = True) -> None:
+        """Drop the means (and with `spread` the RMS too: a turn keeps it, a new state does not)."""
+        self._time: float | None = None
+        self._since = 0.0
+        self._mean_sum = self._weight = self._fast = self._recent_sum = 0.0
+        self._recent: deque[tuple[float, float]] = deque()  # (time, innovation) over the last FAST_S
+        if spread:
+            self._square_sum = self._square_weight = self._spread_since = 0.0
+        # While ȳ is past the limit: (since when, the fast mean then, ȳ's sign).
+        self._past: tuple[float, float, float] | None = None
+        self._noise_scale_before = 1.0
+
+    @property
+    def limit(self) -> float:
+        if self._square_weight <= 0.0:
+            return self._floor
+        return max(self._sigmas * math.sqrt(self._square_sum / self._square_weight), self._floor)
+
+    def observe(self, time: float, innovation: float, s: float, noise_scale: float = 1.0) -> None:
+        """One innovation y (rad) with its S (rad², with the configured R: the spread's start) and
+        the source's present noise scale (given back by `noise_scale_before` after a verdict)."""
+        if self._time is not None and time - self._time > self._time_constant:
+            self.forget()  # a gap: what was averaged is not this run's
+        first = self._time is None
+        if first:
+            self._time = self._since = time
+            if self._square_weight <= 0.0:
+                self._spread_since = time
+        dt = max(0.0, time - self._time)
+        self._time = max(self._time, time)
+        limit = self.limit
+        y = min(max(innovation, -2.0 * limit), 2.0 * limit)
+        a = min(1.0, max(dt, 0.01) / self._time_constant)  # the first reading: the weight of 10 ms
+        self._mean_sum += a * (y - self._mean_sum)
+        self._weight += a * (1.0 - self._weight)
+        # The fast mean is a box over FAST_S: an exponential one still creeps towards a jump's value
+        # seconds later, which read as growth.
+        recent = self._recent
+        recent.append((self._time, innovation))
+        self._recent_sum += innovation
+        while self._time - recent[0][0] > self.FAST_S:
+            self._recent_sum -= recent.popleft()[1]
+        self._fast = self._recent_sum / len(recent)
+        mean = self._mean_sum / self._weight
+        if abs(mean) <= 0.5 * limit and abs(self._fast) <= limit:
+            # Clipped at twice the RMS it has: a noisier compass still raises it (to ~0.93 of its
+            # true RMS), a ramp's first seconds hardly do.
+            rms = math.sqrt(self._square_sum / self._square_weight) if self._square_weight > 0.0 else self._floor
+            spread = min(abs(innovation), 2.0 * max(rms, self._floor / self._sigmas))
+            b = min(1.0, max(dt, 0.01) / self.SPREAD_S)
+            self._square_sum += b * (spread * spread - self._square_sum)
+            self._square_weight += b * (1.0 - self._square_weight)
+        warm = min(self._time - self._since, self._time - self._spread_since - self.SPREAD_WARM_S)
+        if warm < self._time_constant or abs(mean) <= limit:
+            self._past = None
+        elif self._past is None or self._past[2] * mean < 0.0:
+            self._past = (self._time, self._fast, math.copysign(1.0, mean))
+            self._noise_scale_before = noise_scale
+
+    def mean(self, now: float) -> float | None:
+        """ȳ (rad), if the readings are recent (within `time_constant` of `now`); else None."""
+        if self._time is None or now - self._time > self._time_constant:
+            return None
+        return self._mean_sum / self._weight
+
+    def drifting(self) -> bool:
+        if self._past is None or self._time - self._past[0] < 0.5 * self._time_constant:
+            return False
+        return self._past[2] * (self._fast - self._past[1]) > GROWTH_SHARE * self.limit
+
+    @property
+    def since(self) -> float | None:
+        """When ȳ went past the limit (None: it is not past it)."""
+        return None if self._past is None else self._past[0]
+
+    def ramp_rate(self) -> float:
+        """How fast the innovation grew while past the limit (rad/s; 0 when not past it)."""
+        if self._past is None or self._time <= self._past[0]:
+            return 0.0
+        return abs(self._fast - self._past[1]) / (self._time - self._past[0])
+
+    @property
+    def noise_scale_before(self) -> float:
+        """The source's noise scale when ȳ went past the limit (what it was before the drift raised it)."""
+        return self._noise_scale_before
+
+
+def holding_a_course(estimated_rate: float, compass_rate: float, steady_rate: float) -> bool:
+    """The ship holds a course by the estimate or by the compass (the slower one turns under
+    steady_rate), or the two disagree on the turn by more than half of it: a real turn shows in both,
+    alike (a card's lag delays it a little); a step in the gyro's bias shows in one — the compass
+    turns while the law holds the biased estimate steady, or the estimate turns while the compass
+    does not — or in both at rates Δb apart."""
+    slower, faster = sorted((abs(estimated_rate), abs(compass_rate)))
+    return slower < steady_rate or abs(estimated_rate - compass_rate) > max(0.5 * faster, steady_rate)
