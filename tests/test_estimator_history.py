@@ -24,14 +24,20 @@ def _true_heading(time: float) -> float:
     return math.radians(10.0) + RATE * time
 
 
-def _run(compass: Callable[[float], float | None], until: float,
-         history: EstimatorHistory | None = None) -> HeadingEstimator:
-    """A 1°/s turn read by the gyro, the rudder sensor and `compass(time)` (None: no reading)."""
+def _steady_gyro(time: float) -> float | None:
+    return RATE
+
+
+def _run(compass: Callable[[float], float | None], until: float, history: EstimatorHistory | None = None,
+         gyro: Callable[[float], float | None] = _steady_gyro) -> HeadingEstimator:
+    """A 1°/s turn read by the rudder sensor, `gyro(time)` and `compass(time)` (None: no reading)."""
     est = HeadingEstimator(MODEL, EstimatorSettings())
     for k in range(round(until / DT) + 1):
         time = k * DT
-        readings = [Reading("rate_gyro", Measures.RATE, RATE, time),
-                    Reading("rudder", Measures.RUDDER_ANGLE, math.radians(5.0), time)]
+        readings = [Reading("rudder", Measures.RUDDER_ANGLE, math.radians(5.0), time)]
+        rate = gyro(time)
+        if rate is not None:
+            readings.append(Reading("rate_gyro", Measures.RATE, rate, time))
         heading = compass(time)
         if heading is not None:
             readings.append(Reading("gyrocompass", Measures.HEADING, heading, time))
@@ -61,6 +67,31 @@ def test_taken_back_and_given_the_gyro_again_it_ends_as_if_the_compass_had_gone_
     assert math.degrees(abs(back.heading - reference.heading)) < 0.05
     assert math.degrees(abs(back.gyro_bias - reference.gyro_bias)) < 1e-3
     assert back.heading_var == pytest.approx(reference.heading_var, rel=1e-3)
+
+
+def test_taken_back_without_a_stuck_gyro_it_ends_as_if_the_gyro_had_gone_quiet() -> None:
+    # The faulty-gyro rewind (daemon/runtime.py): the gyro stuck at 0 from 20 s in the turn, the
+    # compass healthy; taken back to 20 s at 30 s without the rates ≡ the gyro silent from 20 s.
+    quiet = _run(_true_heading, 30.0, gyro=lambda time: RATE if time < 20.0 else None)
+    history = EstimatorHistory(30.0)
+    stuck = _run(_true_heading, 30.0, history, gyro=lambda time: RATE if time < 20.0 else 0.0)
+    assert abs(math.degrees(stuck.estimate().rate - quiet.estimate().rate)) > 0.1  # the stuck gyro pulled it
+    assert history.rewind(stuck, 20.0, 30.0, without=Measures.RATE) == pytest.approx(20.0)
+    back, reference = stuck.estimate(), quiet.estimate()
+    assert math.degrees(abs(back.heading - reference.heading)) < 0.03
+    assert math.degrees(abs(back.rate - reference.rate)) < 1e-3
+    assert math.degrees(abs(back.disturbance_rudder - reference.disturbance_rudder)) < 0.05  # learned noise apart
+
+
+def test_a_drift_rewind_moves_the_bias_at_the_checkpoint_and_gives_every_reading_again() -> None:
+    history = EstimatorHistory(30.0)
+    est = _run(_true_heading, 30.0, history, gyro=lambda time: RATE + (math.radians(0.3) if time >= 20.0 else 0.0))
+    reference = _run(_true_heading, 30.0)
+    moved = math.radians(0.3)
+    assert history.rewind(est, 20.0, 30.0, without=None, bias_correction=moved) == pytest.approx(20.0)
+    # From 20 s on the bias is known: the estimate is the healthy gyro's, its bias 0.3°/s higher.
+    assert math.degrees(abs(est.estimate().heading - reference.estimate().heading)) < 0.03
+    assert est.estimate().gyro_bias - reference.estimate().gyro_bias == pytest.approx(moved, rel=0.05)
 
 
 def test_it_goes_back_to_the_last_checkpoint_at_or_before_the_time() -> None:

@@ -1,6 +1,7 @@
 """A rate gyro dropped for a frozen value or for disagreeing with the compass: the estimate is taken
 back to before it went wrong and given the compass and rudder readings since (daemon/runtime.py
-`_take_back_a_faulty_gyro`, daemon/estimator_history.py `rewind(..., without=Measures.RATE)`)."""
+`_take_back_a_faulty_gyro`, daemon/estimator_history.py `rewind(..., without=Measures.RATE)`, whose
+replay tests/test_estimator_history.py checks)."""
 
 from __future__ import annotations
 
@@ -10,49 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from minorsky.daemon.estimator_history import EstimatorHistory
-from minorsky.estimation import EstimatorSettings, HeadingEstimator, NomotoModel
-from minorsky.estimation.readings import Measures, Reading
-
 from fake_clock_rig import engaged_fast_boat, engaged_quiet
-
-MODEL = NomotoModel(K=0.185, T=107.3)
-DT = 0.05
-TURN = math.radians(1.0)
-
-
-def _run(gyro_until: float | None, stuck_from: float | None, until: float,
-         history: EstimatorHistory | None = None) -> HeadingEstimator:
-    """A 1°/s turn read by the compass and the rudder sensor, and by the gyro until `gyro_until`
-    (None: to the end), stuck at 0 from `stuck_from` (None: never)."""
-    est = HeadingEstimator(MODEL, EstimatorSettings())
-    for k in range(round(until / DT) + 1):
-        time = k * DT
-        readings = [Reading("rudder", Measures.RUDDER_ANGLE, math.radians(5.0), time)]
-        if gyro_until is None or time < gyro_until:
-            rate = 0.0 if stuck_from is not None and time >= stuck_from else TURN
-            readings.append(Reading("rate_gyro", Measures.RATE, rate, time))
-        if k % 2 == 0:
-            readings.append(Reading("gyrocompass", Measures.HEADING, math.radians(10.0) + TURN * time, time))
-        for reading in readings:
-            est.update(reading)
-        est.predict(time)
-        if history is not None:
-            history.record(time, est, readings)
-    return est
-
-
-def test_taken_back_without_the_stuck_gyro_it_ends_as_if_the_gyro_had_gone_quiet() -> None:
-    quiet = _run(gyro_until=20.0, stuck_from=None, until=30.0)
-    history = EstimatorHistory(30.0)
-    stuck = _run(gyro_until=None, stuck_from=20.0, until=30.0, history=history)
-    assert abs(math.degrees(stuck.estimate().rate - quiet.estimate().rate)) > 0.1  # the stuck gyro pulled it
-    assert history.rewind(stuck, 20.0, 30.0, without=Measures.RATE) == pytest.approx(20.0)
-    back, reference = stuck.estimate(), quiet.estimate()
-    assert math.degrees(abs(back.heading - reference.heading)) < 0.01
-    assert math.degrees(abs(back.rate - reference.rate)) < 1e-3
-    assert math.degrees(abs(back.disturbance_rudder - reference.disturbance_rudder)) < 0.05  # learned noise apart
-
 
 @pytest.mark.parametrize(("rewind", "drift_check", "limit"), [
     (False, False, None), (True, False, 8.0), (False, True, 5.0), (True, True, 5.0)])
