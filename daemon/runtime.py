@@ -156,6 +156,7 @@ class Daemon:
         self.supervisor = Supervisor(config, self.assembly.profile)
         self.estimator_history = EstimatorHistory.for_frozen_time(config.alarms.frozen_time_s)
         self._rate_was_valid = False
+        self._gyro_dropped = False  # the rate gyro was dropped after it had been valid, and is not back yet
         self._drift_taken_back = -math.inf  # the latest found drift's time the estimate was taken back for
         self.last_tick_duration: float | None = None
         self.last_tick_end = self.clock()
@@ -612,6 +613,10 @@ class Daemon:
         rate_valid = supervisor.rate_valid()
         if self._rate_was_valid and not rate_valid:
             self._take_back_a_faulty_gyro(now)
+            self._gyro_dropped = True
+        elif rate_valid and self._gyro_dropped:
+            loop.estimator.doubt_bias()  # readmitted: its bias may have stepped (that may be why it disagreed)
+            self._gyro_dropped = False
         self._rate_was_valid = rate_valid
         card = supervisor.card = loop.mapper.card
         if card is not None:

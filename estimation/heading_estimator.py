@@ -173,6 +173,13 @@ class HeadingEstimator(KalmanKernel):
                                    {m: dict(d) for m, d in self._last_accepted.items()},
                                    {m: dict(d) for m, d in self._last_rejected.items()})
 
+    def doubt_bias(self) -> None:
+        """The rate gyro is back after it was dropped: what its bias is now is not known (a gyro that
+        was dropped for disagreeing may have been right but for a step in its bias). Its covariance
+        goes back to the start-up value, so the compass teaches it before the gyro can pull ψ̂."""
+        if self._P is not None:
+            self._reset_covariance(BIAS, max(self._P.item(BIAS, BIAS), self.settings.initial_gyro_bias_std**2))
+
     def correct_bias(self, correction: float) -> None:
         """Move the gyro's bias estimate by `correction` (rad/s) and make its variance at least that
         correction's square, so the readings that follow can still move it (a drift found, replayed)."""
@@ -190,7 +197,8 @@ class HeadingEstimator(KalmanKernel):
         self._reject_run = dict(checkpoint.reject_runs)
         self._last_accepted = {m: dict(d) for m, d in checkpoint.last_accepted.items()}
         self._last_rejected = {m: dict(d) for m, d in checkpoint.last_rejected.items()}
-        self._drift.clear()  # the innovations averaged since the checkpoint are not this state's
+        for drift in self._drift.values():  # the means since the checkpoint are not this state's; the RMS is the compass's
+            drift.forget(spread=False)
 
     def update(self, reading: Reading, *, learn: bool = True) -> UpdateResult:
         """Predict to reading.time, then use the reading (see the module docstring).

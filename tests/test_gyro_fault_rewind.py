@@ -49,3 +49,18 @@ def test_a_gyro_that_disagrees_with_the_compass_is_taken_back_before_its_verdict
     assert len(taken_back) == 1
     seconds = float(taken_back[0].split("taken back ")[1].split(" s")[0])
     assert seconds > 7.0  # to before the mismatch began (persistence + window), not to the verdict
+
+
+def test_a_gyro_dropped_for_a_large_bias_step_is_readmitted_with_its_bias_in_doubt(tmp_path: Path) -> None:
+    """Frigate, SS2, the gyro's bias steps by 2°/s: the turn check drops it (a disagreement), and when
+    it looks right again it is readmitted — with the bias it had, it pulled ψ̂ off again until the
+    rudder was hard over (found by review: 29° off course). Readmitted, its bias's covariance starts over."""
+    rig = engaged_quiet(tmp_path, "frigate", 2)
+    start = rig.true_heading_deg()
+    step = math.radians(2.0)
+    rig.filters.append(lambda source, value: value + step if source == "rate_gyro" else value)
+    worst = 0.0
+    for _ in range(200):
+        rig.step(1.0)
+        worst = max(worst, abs(rig.true_heading_deg() - start))
+    assert worst < 6.0  # measured 3.4° (28.5° without the doubt)
