@@ -416,6 +416,8 @@ def estimator(config: Config, profile: VesselProfile, initial_gyro_bias: float =
                if est.wave_yaw_tracking and not est.wave_tracking else {}),
             initial_gyro_bias=initial_gyro_bias,
             drift_floor=rad(est.bias_drift_deg),  # 0: the drift check off
+            # Not a magnetic compass read through an uncompensated card (EstimatorSettings.drift_sources).
+            drift_sources=frozenset({"gyrocompass"} | ({"magnetic"} if card_lag_compensation(config) else set())),
             # Back-dated readings (known latency) must stay within the filter's retrodiction window.
             max_reading_age=max(1.0, 2.0 * heading_latency(config) + 0.5),
         )

@@ -613,7 +613,10 @@ class Daemon:
         rate_valid = supervisor.rate_valid()
         if self._rate_was_valid and not rate_valid:
             self._take_back_a_faulty_gyro(now)
-            self._gyro_dropped = True
+            # Only a gyro dropped for disagreeing has its bias in doubt when it is back: one silent for
+            # a few seconds kept its bias (doubted, it erred by up to 0.9°/s after a 3 s silence: review).
+            status = supervisor.statuses.get(RATE_SOURCE)
+            self._gyro_dropped = status is not None and status.reason == DISAGREES
         elif rate_valid and self._gyro_dropped:
             loop.estimator.doubt_bias()  # readmitted: its bias may have stepped (that may be why it disagreed)
             self._gyro_dropped = False

@@ -85,9 +85,9 @@ class HeadingDrift:
             return self._floor
         return max(self._sigmas * math.sqrt(self._square_sum / self._square_weight), self._floor)
 
-    def observe(self, time: float, innovation: float, s: float, noise_scale: float = 1.0) -> None:
-        """One innovation y (rad) with its S (rad², with the configured R: the spread's start) and
-        the source's present noise scale (given back by `noise_scale_before` after a verdict)."""
+    def observe(self, time: float, innovation: float, noise_scale: float = 1.0) -> None:
+        """One innovation y (rad) and the source's present noise scale (the latest while the
+        innovation looked normal is given back by `noise_scale_before` after a verdict)."""
         if self._time is not None and time - self._time > self._time_constant:
             self.forget()  # a gap: what was averaged is not this run's
         first = self._time is None
@@ -112,6 +112,7 @@ class HeadingDrift:
         self._fast = self._recent_sum / len(recent)
         mean = self._mean_sum / self._weight
         if abs(mean) <= 0.5 * limit and abs(self._fast) <= limit:
+            self._noise_scale_before = noise_scale  # before a ramp has raised it
             # Clipped at twice the RMS it has: a noisier compass still raises it (to ~0.93 of its
             # true RMS), a ramp's first seconds hardly do.
             rms = math.sqrt(self._square_sum / self._square_weight) if self._square_weight > 0.0 else self._floor
@@ -124,7 +125,6 @@ class HeadingDrift:
             self._past = None
         elif self._past is None or self._past[2] * mean < 0.0:
             self._past = (self._time, self._fast, math.copysign(1.0, mean))
-            self._noise_scale_before = noise_scale
 
     def mean(self, now: float) -> float | None:
         """ȳ (rad), if the readings are recent (within `time_constant` of `now`); else None."""
@@ -150,7 +150,7 @@ class HeadingDrift:
 
     @property
     def noise_scale_before(self) -> float:
-        """The source's noise scale when ȳ went past the limit (what it was before the drift raised it)."""
+        """The source's noise scale when the innovation last looked normal (before a ramp raised it)."""
         return self._noise_scale_before
 
 

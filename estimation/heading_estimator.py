@@ -199,6 +199,7 @@ class HeadingEstimator(KalmanKernel):
         self._last_rejected = {m: dict(d) for m, d in checkpoint.last_rejected.items()}
         for drift in self._drift.values():  # the means since the checkpoint are not this state's; the RMS is the compass's
             drift.forget(spread=False)
+        self._gyro_readings.clear()  # given again by the replay
 
     def update(self, reading: Reading, *, learn: bool = True) -> UpdateResult:
         """Predict to reading.time, then use the reading (see the module docstring).
@@ -250,13 +251,15 @@ class HeadingEstimator(KalmanKernel):
         if noise is not None and learn:
             noise.observe(y, s - var, nominal, s)
         nis = y * y / s
-        nominal_s = s - var + nominal  # S with the configured R: the drift is judged against it
         if measures is Measures.RATE and self.settings.drift_floor > 0.0:
-            self._gyro_readings.append((reading.time, value))
+            readings = self._gyro_readings
+            readings.append((reading.time, value))
+            while reading.time - readings[0][0] > HeadingDrift.SLOPE_S:
+                readings.popleft()
         if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
             if measures is Measures.HEADING and learn and self.settings.drift_floor > 0.0:
                 # A drift's innovations ramp on past the gate; the monitor clips them (a jump's too).
-                self._watch_drift(source, value, y, nominal_s)
+                self._watch_drift(source, value, y)
             self._count(self.rejected, source, learn)
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
             self._last_rejected[measures][source] = (self._time, abs(y))
@@ -276,7 +279,7 @@ class HeadingEstimator(KalmanKernel):
         self._correct(measures, y, s, var)
         self._accepted(measures, source)
         if measures is Measures.HEADING and learn and self.settings.drift_floor > 0.0:
-            self._watch_drift(source, value, y, nominal_s)
+            self._watch_drift(source, value, y)
         if downweighted and run is not None:
             # A run that began with a rejected reading goes on while the readings stay past the soft
             # gate: a sensor's jump whose R the noise adaptation has since raised is still a jump, and
@@ -336,6 +339,7 @@ class HeadingEstimator(KalmanKernel):
         self._x = x
         self.generation += 1
         self._drift.clear()  # a new state: its innovations start afresh
+        self._gyro_readings.clear()
         self._P = np.diag(diagonal)
         self._time = reading.time
         self._accepted(Measures.HEADING, reading.source)
@@ -403,13 +407,15 @@ class HeadingEstimator(KalmanKernel):
             return None
         return sum(value for _, value in readings) / len(readings) - self._x.item(BIAS)
 
-    def _watch_drift(self, source: str, value: float, y: float, nominal_s: float) -> None:
+    def _watch_drift(self, source: str, value: float, y: float) -> None:
         """A heading source's innovation ramping on a steady course: re-learn the gyro's bias (see
         EstimatorSettings.drift_time, bias_drift.HeadingDrift) — if every other heading source read
         lately drifts the same way, and none was gated out meanwhile. Two compasses a few degrees apart
         pull ψ̂ between them: their means are of opposite signs, which is their dispute (the heading
         monitor's), not the gyro's."""
         st = self.settings
+        if st.drift_sources is not None and source not in st.drift_sources:
+            return
         drift = self._drift.get(source)
         if drift is None:
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
@@ -419,7 +425,7 @@ class HeadingEstimator(KalmanKernel):
             drift.forget(spread=False)  # a turn: a card's lag, not a drift
             return
         noise = self._noise.get(source)
-        drift.observe(self._time, y, nominal_s, 1.0 if noise is None else noise.scale)
+        drift.observe(self._time, y, 1.0 if noise is None else noise.scale)
         if not drift.drifting():
             return
         own = drift.mean(self._time)

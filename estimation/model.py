@@ -83,6 +83,10 @@ class EstimatorSettings:
     drift_sigmas: float = 3.0
     drift_floor: float = math.radians(0.5)
     drift_steady_rate: float = math.radians(0.25)
+    # The heading sources watched (None: all). The daemon leaves out a magnetic compass read through
+    # an uncompensated card: the gyro sees the wave yaw the card filters out, and its own RMS puts
+    # the limit so high that a step is found late (review: later and worse than without the rewind).
+    drift_sources: frozenset[str] | None = None
     # A single prediction longer than this (s) drops the state; the next heading re-initialises.
     max_prediction_gap: float = 60.0
     # Readings older than the state are retrodicted (latency); older than this (s) they are

@@ -38,7 +38,7 @@ def _verdicts(innovation, seconds: float, seed: int = 3, rate_hz: float = 10.0) 
     verdicts = []
     for k in range(int(seconds * rate_hz)):
         t = k / rate_hz
-        drift.observe(t, (innovation(t) if t >= 20.0 else 0.0) + NOISE * rng.standard_normal(), NOISE**2)
+        drift.observe(t, (innovation(t) if t >= 20.0 else 0.0) + NOISE * rng.standard_normal())
         if drift.drifting():
             verdicts.append(t)
     return verdicts
@@ -50,7 +50,7 @@ def test_a_ramping_innovation_is_a_drift_and_its_rate_is_measured() -> None:
     assert verdicts and 20.0 + 5.0 < verdicts[0] < 20.0 + 12.0
     drift = _drift()
     for k in range(300):
-        drift.observe(0.1 * k, math.radians(0.2) * max(0.0, 0.1 * k - 20.0), NOISE**2)
+        drift.observe(0.1 * k, math.radians(0.2) * max(0.0, 0.1 * k - 20.0))
     assert drift.drifting() and drift.since is not None
     assert math.degrees(drift.ramp_rate()) == pytest.approx(0.2, rel=0.3)
     assert drift.mean(29.9) is not None and drift.mean(35.0) is None  # not read for 5 s: no say
@@ -75,7 +75,7 @@ def test_the_limit_is_the_innovations_own_spread_and_a_turn_keeps_it() -> None:
     rng = np.random.default_rng(4)
     drift = _drift()
     for k in range(900):
-        drift.observe(0.1 * k, math.radians(1.0) * rng.standard_normal(), NOISE**2)
+        drift.observe(0.1 * k, math.radians(1.0) * rng.standard_normal())
     assert math.degrees(drift.limit) == pytest.approx(3.0, rel=0.2)
     drift.forget(spread=False)
     assert math.degrees(drift.limit) == pytest.approx(3.0, rel=0.2)
@@ -86,9 +86,9 @@ def test_the_limit_is_the_innovations_own_spread_and_a_turn_keeps_it() -> None:
 def test_a_gap_starts_the_watch_over() -> None:
     drift = _drift()
     for k in range(300):
-        drift.observe(0.1 * k, math.radians(0.2) * max(0.0, 0.1 * k - 20.0), NOISE**2)
+        drift.observe(0.1 * k, math.radians(0.2) * max(0.0, 0.1 * k - 20.0))
     assert drift.drifting()
-    drift.observe(36.0, math.radians(3.0), NOISE**2)  # 6 s without a reading
+    drift.observe(36.0, math.radians(3.0))  # 6 s without a reading
     assert not drift.drifting() and drift.since is None
 
 
@@ -209,3 +209,20 @@ def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, ca
         assert rig.status("gyrocompass").healthy and rig.status("rate_gyro").healthy
     else:  # the contrast: the old estimator let the ship run off (and circle, given time)
         assert not estimator.bias_relearned and not taken_back and worst > 30.0
+
+
+@pytest.mark.parametrize(("compensation", "watched"), [("off", {"gyrocompass"}), ("on", {"gyrocompass", "magnetic"})])
+def test_a_magnetic_compass_read_through_an_uncompensated_card_is_not_watched(compensation: str,
+                                                                             watched: set[str]) -> None:
+    """The gyro sees the wave yaw the card filters out, and the card's own RMS puts the limit so high
+    that a step is found late (review: later and worse than without); compensated, the card is the gyro's."""
+    from minorsky.daemon import assemble
+    from minorsky.daemon.config import load_vessel, parse_config
+
+    from conftest import CONFIG_DIR
+
+    config = parse_config({"vessel": "mariner", "daemon": {"heading_sources": ["magnetic"]},
+                           "lags": {"magnetic_card_s": 2.0, "magnetic_card_compensation": compensation},
+                           "sim": {"magnetic": {"enabled": True}}})
+    estimator = assemble.estimator(config, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml"))
+    assert estimator.settings.drift_sources == frozenset(watched)

@@ -120,7 +120,7 @@ def test_malformed_lines_in_a_row_declare_the_bus_lost(rig: Rig) -> None:
     assert rig.bus.counts["lost"] == 0
     for _ in range(MALFORMED_LOST_AFTER):
         rig.script.put(ValueError("garbage"))
-    wait_for(lambda: rig.bus.counts["lost"] == 1)
+    wait_for(lambda: rig.bus.counts["lost"] == 1 and bool(rig.alarms))  # the alarm is reported just after the count
     assert rig.alarms[0][0] and "malformed lines in a row" in rig.alarms[0][1]
     wait_for(lambda: rig.opened == 2 and not rig.alarm_active)   # reopened, alarm cleared
 
@@ -138,7 +138,7 @@ def test_an_unexpected_reader_error_is_logged_and_the_reader_goes_on(
 def test_unexpected_reader_errors_in_a_row_raise_the_alarm_and_reopen(rig: Rig) -> None:
     for _ in range(FAILED_LOST_AFTER):
         rig.script.put(RuntimeError("a bug in an interface"))
-    wait_for(lambda: rig.bus.counts["lost"] == 1)
+    wait_for(lambda: rig.bus.counts["lost"] == 1 and bool(rig.alarms))  # the alarm is reported just after the count
     assert rig.alarms[0][0] and "reader failed" in rig.alarms[0][1]
     wait_for(lambda: rig.opened == 2 and not rig.alarm_active)
 
