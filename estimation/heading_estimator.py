@@ -436,8 +436,8 @@ class HeadingEstimator(KalmanKernel):
         since = self._time - st.drift_time
         if any(other != source and t >= since for other, (t, _) in self._last_rejected[Measures.HEADING].items()):
             return  # another compass gated out meanwhile: the estimate is disputed, its mean unknown
-        # The bias is moved by what the estimate's turn exceeds the compass's by (over SLOPE_S, the wave
-        # yaw's rate in it), and its uncertainty made as large as that and the innovation's ramp say —
+        # The bias is moved by what the gyro's turn exceeds the compass's by (both over SLOPE_S, the wave
+        # yaw in both alike), and its uncertainty made as large as that and the innovation's ramp say —
         # not the start-up value.
         ramp, began = drift.ramp_rate(), drift.since - st.drift_time  # ȳ lags the ramp by its averaging time
         gyro_turn = self._gyro_turn()
