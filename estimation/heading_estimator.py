@@ -408,7 +408,8 @@ class HeadingEstimator(KalmanKernel):
         return sum(value for _, value in readings) / len(readings) - self._x.item(BIAS)
 
     def _watch_drift(self, source: str, value: float, y: float) -> None:
-        """A heading source's innovation ramping on a steady course: re-learn the gyro's bias (see
+        """A heading source's innovation ramping (on a steady course, or in a turn for a source in
+        EstimatorSettings.drift_in_turns): re-learn the gyro's bias (see
         EstimatorSettings.drift_time, bias_drift.HeadingDrift) — if every other heading source read
         lately drifts the same way, and none was gated out meanwhile. Two compasses a few degrees apart
         pull ψ̂ between them: their means are of opposite signs, which is their dispute (the heading
@@ -421,7 +422,8 @@ class HeadingEstimator(KalmanKernel):
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
         drift.heading(self._time, value)
         compass_rate = drift.compass_rate()
-        if compass_rate is None or not holding_a_course(self._x.item(RATE), compass_rate, st.drift_steady_rate):
+        if compass_rate is None or (source not in st.drift_in_turns
+                                    and not holding_a_course(self._x.item(RATE), compass_rate, st.drift_steady_rate)):
             drift.forget(spread=False)  # a turn: a card's lag, not a drift
             return
         noise = self._noise.get(source)
@@ -460,9 +462,9 @@ class HeadingEstimator(KalmanKernel):
         self._reset_covariance(DIST, st.initial_disturbance_std**2)
         self.drift_found = BiasDrift(self._time, began, correction)
         count = self.bias_relearned[source] = self.bias_relearned.get(source, 0) + 1
-        logger.warning("%s: innovations ramping to a mean of %+.2f° on a steady course (%.2f°/s): the gyro's "
-                       "bias is re-learned, from %+.3f°/s by %+.3f°/s (%d so far)", source, math.degrees(own),
-                       math.degrees(ramp), math.degrees(self._x.item(BIAS) - correction), math.degrees(correction), count)
+        logger.warning("%s: innovations ramping (%.2f°/s) to a mean of %+.2f°: the gyro's bias is re-learned, "
+                       "from %+.3f°/s by %+.3f°/s (%d so far)", source, math.degrees(ramp), math.degrees(own),
+                       math.degrees(self._x.item(BIAS) - correction), math.degrees(correction), count)
 
     def _other_source_accepted(self, measures: Measures, source: str, since: float) -> bool:
         return any(t >= since for other, t in self._last_accepted[measures].items() if other != source)

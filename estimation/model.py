@@ -87,6 +87,10 @@ class EstimatorSettings:
     # an uncompensated card: the gyro sees the wave yaw the card filters out, and its own RMS puts
     # the limit so high that a step is found late (review: later and worse than without the rewind).
     drift_sources: frozenset[str] | None = None
+    # Of those, the ones watched in turns too: a compass without a card's lag (a gyrocompass) turns
+    # with the ship, so its innovation ramps in a turn only for the gyro. A card's lag makes a turn's
+    # run-out ramp it (review: re-learned after turns), so the others wait for a steady course.
+    drift_in_turns: frozenset[str] = frozenset()
     # A single prediction longer than this (s) drops the state; the next heading re-initialises.
     max_prediction_gap: float = 60.0
     # Readings older than the state are retrodicted (latency); older than this (s) they are

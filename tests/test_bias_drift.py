@@ -151,24 +151,27 @@ def test_two_compasses_apart_are_a_dispute_not_a_drift() -> None:
     assert math.degrees(both.estimate().gyro_bias) == pytest.approx(0.33, abs=0.03)
 
 
-def _turn_read_by_a_lagging_card(settings: EstimatorSettings, lag: float = 3.0) -> HeadingEstimator:
-    """Straight for 60 s, then a rudder step into a turn of 1°/s (T = 20 s); the compass a card `lag`
-    s behind (first order): its innovation ramps up with the turn, and comes back after it."""
+def _turn_read_by_a_lagging_card(settings: EstimatorSettings, lag: float = 3.0, step: float = 0.0,
+                                 duration: float = 180.0) -> HeadingEstimator:
+    """Straight for 60 s, then a rudder step into a turn of 1°/s (T = 20 s) until 150 s; the compass a
+    card `lag` s behind (first order; 0: none): its innovation ramps up with the turn, and comes back
+    after it. The gyro's bias steps by `step` 90 s in, mid-turn."""
     est = HeadingEstimator(MODEL, settings)
     rng = np.random.default_rng(6)
     heading = card = 1.0
     rate = 0.0
     final_rate = math.radians(1.0)
-    for k in range(int(round(180.0 / 0.05))):
+    for k in range(int(round(duration / 0.05))):
         t = k * 0.05
         rudder = final_rate / MODEL.K if 60.0 <= t < 150.0 else 0.0
         rate += 0.05 * (MODEL.K * rudder - rate) / MODEL.T
         heading += 0.05 * rate
-        card += 0.05 * (heading - card) / lag
+        card = heading if lag == 0.0 else card + 0.05 * (heading - card) / lag
         if k % 2 == 0:
             est.update(Reading("rudder", Measures.RUDDER_ANGLE, rudder, t))
             est.update(Reading("gyrocompass", Measures.HEADING, wrap_2pi(card + NOISE * rng.standard_normal()), t))
-        est.update(Reading("rate_gyro", Measures.RATE, rate + BIAS + math.radians(0.03) * rng.standard_normal(), t))
+        bias = BIAS + (step if t >= 90.0 else 0.0)
+        est.update(Reading("rate_gyro", Measures.RATE, rate + bias + math.radians(0.03) * rng.standard_normal(), t))
     return est
 
 
@@ -176,6 +179,19 @@ def test_a_turn_read_by_a_lagging_card_is_not_a_drift() -> None:
     est = _turn_read_by_a_lagging_card(EstimatorSettings())
     assert not est.bias_relearned
     assert abs(math.degrees(est.estimate().gyro_bias) - 0.03) < 0.05
+
+
+def test_a_compass_without_a_card_is_watched_in_a_turn_too() -> None:
+    """A gyrocompass turns with the ship: its innovation ramps in a turn only for the gyro, so a step
+    mid-turn is found in the turn (before: once the ship held its course again, 17° off on the Mariner
+    in a 60° change). A turn alone is no drift for it either; a card is still watched only on a course."""
+    in_turns = EstimatorSettings(drift_in_turns=frozenset({"gyrocompass"}))
+    assert not _turn_read_by_a_lagging_card(in_turns, lag=0.0).bias_relearned
+    found = _turn_read_by_a_lagging_card(in_turns, lag=0.0, step=STEP, duration=120.0)
+    assert found.bias_relearned == {"gyrocompass": 1} and 90.0 < found.drift_found.time < 110.0
+    assert math.degrees(found.estimate().gyro_bias) == pytest.approx(0.33, abs=0.05)
+    on_a_course_only = _turn_read_by_a_lagging_card(EstimatorSettings(), lag=0.0, step=STEP, duration=120.0)
+    assert not on_a_course_only.bias_relearned  # still turning at 120 s: not watched
 
 
 def test_settings_reject_a_nonsense_drift_check() -> None:
@@ -211,6 +227,27 @@ def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, ca
         assert not estimator.bias_relearned and not taken_back and worst > 30.0
 
 
+def test_the_daemon_finds_a_gyro_bias_step_in_a_course_change(tmp_path: Path) -> None:
+    """Fake-clock daemon, Mariner SS4: the bias steps by 1°/s 15 s into a 60° change. Found in the turn
+    (the gyrocompass is watched there too): measured 3.1° off the turning reference at worst; found
+    only once the ship held its course again (the steady rule for every compass), 40°."""
+    rig = engaged_quiet(tmp_path, "mariner", 4)
+    rig.command(command="adjust", degrees=60.0)
+    rig.step(15.0)
+    step = math.radians(1.0)
+    rig.filters.append(lambda source, value: value + step if source == "rate_gyro" else value)
+    worst = 0.0
+    for _ in range(200):
+        rig.step(1.0)
+        reference = rig.daemon.last_result.reference
+        worst = max(worst, abs(math.degrees(wrap_pi(reference.heading - rig.vessel.truth().heading_lf))))
+    estimator = rig.daemon.assembly.loop.estimator
+    assert estimator.bias_relearned == {"gyrocompass": 1}
+    assert estimator.drift_found is not None and estimator.drift_found.time < 20.0 + 60.0 + 15.0 + 15.0
+    assert worst < 6.0
+    assert math.degrees(estimator.estimate().gyro_bias) == pytest.approx(1.03, abs=0.05)
+
+
 @pytest.mark.parametrize(("compensation", "watched"), [("off", {"gyrocompass"}), ("on", {"gyrocompass", "magnetic"})])
 def test_a_magnetic_compass_read_through_an_uncompensated_card_is_not_watched(compensation: str,
                                                                              watched: set[str]) -> None:
@@ -226,3 +263,4 @@ def test_a_magnetic_compass_read_through_an_uncompensated_card_is_not_watched(co
                            "sim": {"magnetic": {"enabled": True}}})
     estimator = assemble.estimator(config, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml"))
     assert estimator.settings.drift_sources == frozenset(watched)
+    assert estimator.settings.drift_in_turns == frozenset({"gyrocompass"})  # a card waits for a steady course
