@@ -80,8 +80,12 @@ class EstimatorHistory:
         for reading in replayed:
             estimator.update(reading, learn=False)
         estimator.predict(now)
-        cause = {Measures.HEADING: "the frozen compass", Measures.RATE: "the faulty rate gyro"}.get(
-            without, "the gyro's bias moved")  # type: ignore[arg-type]
+        if without is Measures.HEADING:
+            cause = "the frozen compass"
+        elif without is Measures.RATE:
+            cause = "the faulty rate gyro"
+        else:
+            cause = "the gyro's bias moved"
         log.warning("estimator taken back %.1f s, to before %s; %d readings given again",
                     now - checkpoint.time, cause, len(replayed))
         self._checkpoints.clear()

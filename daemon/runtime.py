@@ -13,6 +13,7 @@ import threading
 import time
 from datetime import datetime, timezone
 from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +60,14 @@ RESTART_ALARM_KEYS = ("frozen_time_s", "max_consecutive_rejects", "recovery_time
 RESTART_SOURCE = "restart"   # the watchdog alarm's source for a previous run that did not stop cleanly
 STATUS_LOG_EVERY = 10  # status intervals between status lines in the log (journal)
 RECORDER_CLOSE_TIMEOUT_S = 10.0  # at shutdown: room for the footer and a slow fsync
+
+
+class GyroStanding(Enum):
+    """The rate gyro's standing with the daemon, tick to tick."""
+
+    VALID = "valid"
+    DROPPED = "dropped"        # not valid: silent, stuck, flagged — or never yet valid
+    DISAGREED = "disagreed"    # dropped for disagreeing with the compass: its bias is in doubt when it is back
 
 
 @dataclass(slots=True)
@@ -155,8 +164,7 @@ class Daemon:
         config = self.assembly.config
         self.supervisor = Supervisor(config, self.assembly.profile)
         self.estimator_history = EstimatorHistory.for_frozen_time(config.alarms.frozen_time_s)
-        self._rate_was_valid = False
-        self._gyro_dropped = False  # the rate gyro was dropped after it had been valid, and is not back yet
+        self._gyro_standing = GyroStanding.DROPPED
         self._drift_taken_back = -math.inf  # the latest found drift's time the estimate was taken back for
         self.last_tick_duration: float | None = None
         self.last_tick_end = self.clock()
@@ -611,16 +619,17 @@ class Daemon:
         # gives α, α', α''.
         supervisor = self.supervisor
         rate_valid = supervisor.rate_valid()
-        if self._rate_was_valid and not rate_valid:
+        if rate_valid:
+            if self._gyro_standing is GyroStanding.DISAGREED:
+                loop.estimator.doubt_bias()  # readmitted: its bias may have stepped (that may be why it disagreed)
+            self._gyro_standing = GyroStanding.VALID
+        elif self._gyro_standing is GyroStanding.VALID:
             self._take_back_a_faulty_gyro(now)
             # Only a gyro dropped for disagreeing has its bias in doubt when it is back: one silent for
             # a few seconds kept its bias (doubted, it erred by up to 0.9°/s after a 3 s silence: review).
             status = supervisor.statuses.get(RATE_SOURCE)
-            self._gyro_dropped = status is not None and status.reason == DISAGREES
-        elif rate_valid and self._gyro_dropped:
-            loop.estimator.doubt_bias()  # readmitted: its bias may have stepped (that may be why it disagreed)
-            self._gyro_dropped = False
-        self._rate_was_valid = rate_valid
+            disagreed = status is not None and status.reason == DISAGREES
+            self._gyro_standing = GyroStanding.DISAGREED if disagreed else GyroStanding.DROPPED
         card = supervisor.card = loop.mapper.card
         if card is not None:
             # The card's lag is taken out with the gyro only while its health trusts it (from the next
