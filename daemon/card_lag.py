@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
+from minorsky.daemon.first_order_lag import lag_step
 from minorsky.estimation.angles import wrap_2pi, wrap_pi
 
 __all__ = ["CardLagCompensation", "CHECK_WINDOW_S", "CHECK_LIMIT", "CHECK_RECOVERY_S"]
@@ -132,10 +133,7 @@ class CardLagCompensation:
         dt = time - self._time
         if dt > 0.0:
             tau = self.time_constant
-            decay = math.exp(-dt / tau)
-            self._lagged_rate = self._input + (self._lagged_rate - self._input) * decay
-            # ∫L over the step, exact for the held input: u·dt + (L0 − u)·τ·(1 − e^(−dt/τ)).
-            u = self._check_input
-            self._check_integral += u * dt + (self._check_rate - u) * tau * (1.0 - decay)
-            self._check_rate = u + (self._check_rate - u) * decay
+            self._lagged_rate, _ = lag_step(self._lagged_rate, self._input, dt, tau)
+            self._check_rate, turned = lag_step(self._check_rate, self._check_input, dt, tau)
+            self._check_integral += turned
             self._time = time

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
+from minorsky.daemon.first_order_lag import lag_step
 from minorsky.estimation.angles import wrap_pi
 
 __all__ = ["GyroTurnCheck", "turn_limit"]
@@ -170,10 +171,8 @@ class GyroTurnCheck:
         self._integral += u * dt
         tau = self._card_lag
         if tau > 0.0:
-            lagged, lagged_integral = self._lagged
-            decay = math.exp(-dt / tau)
-            lagged_integral += u * dt + (lagged - u) * tau * (1.0 - decay)
-            self._lagged = (u + (lagged - u) * decay, lagged_integral)
+            lagged, turned = lag_step(self._lagged[0], u, dt, tau)
+            self._lagged = (lagged, self._lagged[1] + turned)
 
     def _turned_at(self, time: float) -> float | None:
         """∫r (or ∫L(r) for a card) at `time`, between gyro readings as held; None outside the record."""
@@ -186,8 +185,7 @@ class GyroTurnCheck:
             dt = time - latest[0]
             if column == 1:
                 return latest[1] + self._rate * dt
-            lagged, tau = self._lagged[0], self._card_lag
-            return latest[2] + self._rate * dt + (lagged - self._rate) * tau * (1.0 - math.exp(-dt / tau))
+            return latest[2] + lag_step(self._lagged[0], self._rate, dt, self._card_lag)[1]
         for index in range(len(record) - 1, 0, -1):
             before, after = record[index - 1], record[index]
             if before[0] <= time <= after[0]:

@@ -172,3 +172,22 @@ def test_a_stuck_gyro_stops_the_compensation_and_holds_the_filters(tmp_path: Pat
     rig.step(27.0)
     assert not rig.daemon.supervisor.rate_valid() and not card.active(rig.time)
     assert abs(card.correction) < math.radians(0.05)            # faded to the card as it reads
+
+
+def test_the_lag_step_is_exact_for_a_held_input() -> None:
+    """daemon/first_order_lag.lag_step against a fine Euler run of τ·L̇ = u − L, and one long step
+    against many short ones (the card's correction and both gyro checks advance by it)."""
+    from minorsky.daemon.first_order_lag import lag_step
+
+    lagged, held, tau, dt = 0.3, -0.1, 2.0, 1.7
+    euler, integral, steps = lagged, 0.0, 200_000
+    for _ in range(steps):
+        integral += euler * dt / steps
+        euler += (held - euler) / tau * dt / steps
+    after, turned = lag_step(lagged, held, dt, tau)
+    assert after == pytest.approx(euler, abs=1e-5) and turned == pytest.approx(integral, abs=1e-5)
+    chained, total = lagged, 0.0
+    for _ in range(17):
+        chained, part = lag_step(chained, held, dt / 17, tau)
+        total += part
+    assert chained == pytest.approx(after, abs=1e-12) and total == pytest.approx(turned, abs=1e-12)
