@@ -418,7 +418,8 @@ def estimator(config: Config, profile: VesselProfile, initial_gyro_bias: float =
             drift_floor=rad(est.bias_drift_deg),  # 0: the drift check off
             # Not a magnetic compass read through an uncompensated card (EstimatorSettings.drift_sources).
             drift_sources=frozenset({"gyrocompass"} | ({"magnetic"} if card_lag_compensation(config) else set())),
-            drift_in_turns=frozenset({"gyrocompass"}),  # no card: watched in a turn too
+            # No card's lag: watched in a turn too, if asked (an unconfigured lag there is a false drift).
+            drift_in_turns=frozenset({"gyrocompass"}) if est.bias_drift_in_turns else frozenset(),
             # Back-dated readings (known latency) must stay within the filter's retrodiction window.
             max_reading_age=max(1.0, 2.0 * heading_latency(config) + 0.5),
         )

@@ -226,6 +226,13 @@ class EstimatorSection(_Strict):
         "gyro's bias (a knock, a temperature change) otherwise runs the gyro-integrated heading off the compass "
         "(0.3°/s: the Mariner 34° off course, the tanker circling, with the compass healthy)"
     )
+    bias_drift_in_turns: bool = Field(
+        False, description="with bias_drift_deg: watch a gyrocompass's innovation in turns too (a gyro bias step "
+        "mid-turn found in the turn: Mariner +0.3°/s in a 60° change 17° → 0.9° off). Only where the "
+        "gyrocompass's latency is known and configured (lags.heading_s): an unconfigured ~2 s lag (a smoothed "
+        "satellite compass, a slow multiplexer) re-learned the bias back and forth in a quick hull's calm-water "
+        "turns and set it yawing ±6°"
+    )
     heading_noise_deg: float = Field(0.2, gt=0, le=20, description="heading measurement noise, deg")
     rate_noise_deg_s: float = Field(0.05, gt=0, le=10, description="rate gyro noise, deg/s")
     rudder_noise_deg: float = Field(0.2, gt=0, le=10, description="rudder feedback noise, deg")

@@ -118,7 +118,9 @@ class HeadingEstimator(KalmanKernel):
         self._take_next: tuple[str, float] | None = None
         self._noise: dict[str, NoiseScale] = {}
         self._drift: dict[str, HeadingDrift] = {}
-        self._gyro_readings: deque[tuple[float, float]] = deque()  # (time, rad/s) over HeadingDrift.SLOPE_S
+        # (time, rad/s) over HeadingDrift.SLOPE_S and the oldest reading age: a back-dated heading's slope
+        # is compared with the gyro over the same interval
+        self._gyro_readings: deque[tuple[float, float]] = deque()
         self.bias_relearned: dict[str, int] = {}
         self.drift_found: BiasDrift | None = None  # the latest (the daemon takes the estimate back to its `since`)
         self._waves: WaveTracker | None = None
@@ -254,12 +256,12 @@ class HeadingEstimator(KalmanKernel):
         if measures is Measures.RATE and self.settings.drift_floor > 0.0:
             readings = self._gyro_readings
             readings.append((reading.time, value))
-            while reading.time - readings[0][0] > HeadingDrift.SLOPE_S:
+            while reading.time - readings[0][0] > HeadingDrift.SLOPE_S + self.settings.max_reading_age:
                 readings.popleft()
         if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
             if measures is Measures.HEADING and learn and self.settings.drift_floor > 0.0:
                 # A drift's innovations ramp on past the gate; the monitor clips them (a jump's too).
-                self._watch_drift(source, value, y)
+                self._watch_drift(source, reading.time, value, y)
             self._count(self.rejected, source, learn)
             self._reject_run[source] = (1, self._time) if run is None else (run[0] + 1, run[1])
             self._last_rejected[measures][source] = (self._time, abs(y))
@@ -279,7 +281,7 @@ class HeadingEstimator(KalmanKernel):
         self._correct(measures, y, s, var)
         self._accepted(measures, source)
         if measures is Measures.HEADING and learn and self.settings.drift_floor > 0.0:
-            self._watch_drift(source, value, y)
+            self._watch_drift(source, reading.time, value, y)
         if downweighted and run is not None:
             # A run that began with a rejected reading goes on while the readings stay past the soft
             # gate: a sensor's jump whose R the noise adaptation has since raised is still a jump, and
@@ -397,17 +399,15 @@ class HeadingEstimator(KalmanKernel):
             noise = self._noise[source] = NoiseScale(s.noise_adaptation_readings, s.max_noise_scale, s.soft_gate)
         return noise
 
-    def _gyro_turn(self) -> float | None:
-        """The turn the gyro says over the last SLOPE_S (its mean reading less b̂; rad/s): over the same
-        interval as the compass's own turn, the wave yaw is in both alike. None without readings."""
-        readings = self._gyro_readings
-        while readings and self._time - readings[0][0] > HeadingDrift.SLOPE_S:
-            readings.popleft()
-        if len(readings) < 2 or readings[-1][0] - readings[0][0] < 0.5 * HeadingDrift.SLOPE_S:
+    def _gyro_turn(self, end: float) -> float | None:
+        """The turn the gyro says over the SLOPE_S up to `end` (its mean reading less b̂; rad/s): over the
+        same interval as the compass's own turn, the wave yaw is in both alike. None without readings."""
+        window = [(time, value) for time, value in self._gyro_readings if end - HeadingDrift.SLOPE_S <= time <= end]
+        if len(window) < 2 or window[-1][0] - window[0][0] < 0.5 * HeadingDrift.SLOPE_S:
             return None
-        return sum(value for _, value in readings) / len(readings) - self._x.item(BIAS)
+        return sum(value for _, value in window) / len(window) - self._x.item(BIAS)
 
-    def _watch_drift(self, source: str, value: float, y: float) -> None:
+    def _watch_drift(self, source: str, time: float, value: float, y: float) -> None:
         """A heading source's innovation ramping (on a steady course, or in a turn for a source in
         EstimatorSettings.drift_in_turns): re-learn the gyro's bias (see
         EstimatorSettings.drift_time, bias_drift.HeadingDrift) — if every other heading source read
@@ -420,11 +420,11 @@ class HeadingEstimator(KalmanKernel):
         drift = self._drift.get(source)
         if drift is None:
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
-        drift.heading(self._time, value)
+        drift.heading(time, value)  # the reading's own time: a back-dated one's slope is of its interval
         compass_rate = drift.compass_rate()
-        if compass_rate is None or (source not in st.drift_in_turns
-                                    and not holding_a_course(self._x.item(RATE), compass_rate, st.drift_steady_rate)):
-            drift.forget(spread=False)  # a turn: a card's lag, not a drift
+        turning = compass_rate is None or not holding_a_course(self._x.item(RATE), compass_rate, st.drift_steady_rate)
+        if compass_rate is None or (turning and source not in st.drift_in_turns):
+            drift.forget(spread=False)  # a turn: a card's lag (or one nobody configured), not a drift
             return
         noise = self._noise.get(source)
         drift.observe(self._time, y, 1.0 if noise is None else noise.scale)
@@ -442,7 +442,7 @@ class HeadingEstimator(KalmanKernel):
         # yaw in both alike), and its uncertainty made as large as that and the innovation's ramp say —
         # not the start-up value.
         ramp, began = drift.ramp_rate(), drift.since - st.drift_time  # ȳ lags the ramp by its averaging time
-        gyro_turn = self._gyro_turn()
+        gyro_turn = self._gyro_turn(time)
         correction = 0.0 if gyro_turn is None else gyro_turn - compass_rate
         self._x[BIAS] += correction
         bias_var = min(st.initial_gyro_bias_std**2,

@@ -88,8 +88,9 @@ class EstimatorSettings:
     # the limit so high that a step is found late (review: later and worse than without the rewind).
     drift_sources: frozenset[str] | None = None
     # Of those, the ones watched in turns too: a compass without a card's lag (a gyrocompass) turns
-    # with the ship, so its innovation ramps in a turn only for the gyro. A card's lag makes a turn's
-    # run-out ramp it (review: re-learned after turns), so the others wait for a steady course.
+    # with the ship, so its innovation ramps in a turn only for the gyro — if its latency is known: a
+    # lag, a card's or one nobody configured, ramps it in a turn (reviews: re-learned after turns; a 2 s
+    # unconfigured delay re-learned back and forth). The daemon sets it only if asked.
     drift_in_turns: frozenset[str] = frozenset()
     # A single prediction longer than this (s) drops the state; the next heading re-initialises.
     max_prediction_gap: float = 60.0

@@ -229,9 +229,9 @@ def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, ca
 
 def test_the_daemon_finds_a_gyro_bias_step_in_a_course_change(tmp_path: Path) -> None:
     """Fake-clock daemon, Mariner SS4: the bias steps by 1°/s 15 s into a 60° change. Found in the turn
-    (the gyrocompass is watched there too): measured 3.1° off the turning reference at worst; found
-    only once the ship held its course again (the steady rule for every compass), 40°."""
-    rig = engaged_quiet(tmp_path, "mariner", 4)
+    (`bias_drift_in_turns`: the gyrocompass is watched there too): measured 3.1° off the turning
+    reference at worst; by default, found only once the ship holds its course again, 40°."""
+    rig = engaged_quiet(tmp_path, "mariner", 4, estimator="bias_drift_in_turns = true\n")
     rig.command(command="adjust", degrees=60.0)
     rig.step(15.0)
     step = math.radians(1.0)
@@ -263,4 +263,7 @@ def test_a_magnetic_compass_read_through_an_uncompensated_card_is_not_watched(co
                            "sim": {"magnetic": {"enabled": True}}})
     estimator = assemble.estimator(config, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml"))
     assert estimator.settings.drift_sources == frozenset(watched)
-    assert estimator.settings.drift_in_turns == frozenset({"gyrocompass"})  # a card waits for a steady course
+    assert estimator.settings.drift_in_turns == frozenset()  # by default every compass waits for a steady course
+    asked = parse_config({"vessel": "mariner", "estimator": {"bias_drift_in_turns": True}})
+    in_turns = assemble.estimator(asked, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml")).settings.drift_in_turns
+    assert in_turns == frozenset({"gyrocompass"})  # a card still waits for one
