@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ from minorsky.estimation.bias_drift import HeadingDrift
 from minorsky.estimation.angles import wrap_2pi, wrap_pi
 from minorsky.estimation.readings import Measures, Reading
 
-from fake_clock_rig import engaged_quiet
+from fake_clock_rig import Rig, engaged_quiet, write_config
 from test_estimator_unit import MODEL, feed, steady_readings
 
 BIAS = math.radians(0.03)
@@ -246,6 +247,43 @@ def test_the_daemon_finds_a_gyro_bias_step_in_a_course_change(tmp_path: Path) ->
     assert estimator.drift_found is not None and estimator.drift_found.time < 20.0 + 60.0 + 15.0 + 15.0
     assert worst < 6.0
     assert math.degrees(estimator.estimate().gyro_bias) == pytest.approx(1.03, abs=0.05)
+
+
+def test_an_unconfigured_compass_delay_in_turns_relearns_nothing_by_default(tmp_path: Path) -> None:
+    """Why `bias_drift_in_turns` is off: a gyrocompass 2 s late and nobody told (a smoothed satellite
+    compass, a slow multiplexer), the frigate in calm water turning at 2°/s. Watched in turns, its
+    lag's ramps were taken for bias steps back and forth (4 re-learns here; the review's 9, ±0.35°/s, a
+    ±6–7° yaw);
+    on the steady-course rule none (measured 4.4° off the turning reference at worst)."""
+    path = write_config(tmp_path, vessel="frigate", sea_state=1)
+    text = path.read_text().replace("rate_hz = 20.0\n", "rate_hz = 20.0\nturn_rate_deg_s = 2.0\n")
+    text = text.replace("wave_frequency_rad_s = 0.95\n", "")
+    path.write_text(text.replace("seed = 1\n", "seed = 1\nwind_rudder_deg = 0.0\ncourse_change_deg = 0.0\n"))
+    rig = Rig(path)
+    delayed: deque[tuple[float, float]] = deque()
+
+    def two_seconds_late(source: str, value: float | None) -> float | None:
+        if source != "gyrocompass" or value is None:
+            return value
+        delayed.append((rig.time, value))
+        late = None
+        while delayed and delayed[0][0] <= rig.time - 2.0 + 1e-9:
+            late = delayed.popleft()[1]
+        return late
+
+    rig.filters.append(two_seconds_late)
+    rig.step(20.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    rig.step(60.0)
+    worst = 0.0
+    for change in (90.0, -120.0, 40.0):
+        rig.command(command="adjust", degrees=change)
+        for _ in range(150):
+            rig.step(1.0)
+            reference = rig.daemon.last_result.reference
+            worst = max(worst, abs(math.degrees(wrap_pi(reference.heading - rig.vessel.truth().heading_lf))))
+    assert not rig.daemon.assembly.loop.estimator.bias_relearned
+    assert worst < 8.0
 
 
 @pytest.mark.parametrize(("compensation", "watched"), [("off", {"gyrocompass"}), ("on", {"gyrocompass", "magnetic"})])
