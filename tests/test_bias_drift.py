@@ -253,8 +253,7 @@ def test_an_unconfigured_compass_delay_in_turns_relearns_nothing_by_default(tmp_
     """Why `bias_drift_in_turns` is off: a gyrocompass 2 s late and nobody told (a smoothed satellite
     compass, a slow multiplexer), the frigate in calm water turning at 2°/s. Watched in turns, its
     lag's ramps were taken for bias steps back and forth (4 re-learns here; the review's 9, ±0.35°/s, a
-    ±6–7° yaw);
-    on the steady-course rule none (measured 4.4° off the turning reference at worst)."""
+    ±6–7° yaw); on the steady-course rule none (measured 4.4° off the turning reference at worst)."""
     path = write_config(tmp_path, vessel="frigate", sea_state=1)
     text = path.read_text().replace("rate_hz = 20.0\n", "rate_hz = 20.0\nturn_rate_deg_s = 2.0\n")
     text = text.replace("wave_frequency_rad_s = 0.95\n", "")
