@@ -422,8 +422,8 @@ class HeadingEstimator(KalmanKernel):
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
         drift.heading(time, value)  # the reading's own time: a back-dated one's slope is of its interval
         compass_rate = drift.compass_rate()
-        turning = compass_rate is None or not holding_a_course(self._x.item(RATE), compass_rate, st.drift_steady_rate)
-        if compass_rate is None or (turning and source not in st.drift_in_turns):
+        if compass_rate is None or (source not in st.drift_in_turns
+                                    and not holding_a_course(self._x.item(RATE), compass_rate, st.drift_steady_rate)):
             drift.forget(spread=False)  # a turn: a card's lag (or one nobody configured), not a drift
             return
         noise = self._noise.get(source)
