@@ -16,7 +16,7 @@ from .angles import wrap_pi
 
 __all__ = ["GROWTH_SHARE", "HeadingDrift", "holding_a_course"]
 
-GROWTH_SHARE = 0.6   # of the limit, the fast mean's growth a drift needs (its noise is ~0.15 of it)
+GROWTH_SHARE = 0.6   # of the limit, the fast mean's growth a drift needs
 
 
 class HeadingDrift:
@@ -26,15 +26,19 @@ class HeadingDrift:
 
     Three averages in time: the mean ȳ over `time_constant` (exponential, bias-corrected for its
     start as in adaptation._Moments), a fast mean over the last FAST_S (a box: an exponential one
-    creeps towards a jump's value for seconds, which reads as growth), and the innovations' RMS over
-    SPREAD_S. The RMS sets the limit max(sigmas·RMS, floor); it is fed clipped at twice itself and not
-    while ȳ is past half the limit or the fast mean past it (a drift must not raise its own bar). ȳ is
-    fed clipped at twice the limit (a jump counts as no more). The verdict: ȳ past the limit, of one
-    sign, for half `time_constant` (after a first `time_constant` of steady readings and 15 s of the
-    RMS), and the fast mean grown meanwhile by more than GROWTH_SHARE of the limit in ȳ's direction.
-    Not drifts: noise (zero mean); a wave (ȳ swings about zero); a noisy or lagging card (its RMS
-    raises the limit); a compass's step or jump, a coarse compass's resolution steps (the innovation
-    stays or decays, it does not grow). A gap longer than `time_constant` starts over."""
+    creeps towards a jump's value for seconds, which reads as growth), and over SPREAD_S the RMS of
+    the innovation and of ȳ. ȳ's RMS sets the limit max(sigmas·RMS(ȳ), floor): white noise, however
+    wide, averages out of ȳ, a wander or a wave residual does not. The innovation's RMS sets how ȳ is
+    fed (clipped at twice max(sigmas·RMS, floor): a jump counts as no more) and when the RMSs are:
+    not while ȳ is past half that or the fast mean past it (a drift must not raise its own bar), ȳ's
+    not while past its own limit either; each fed clipped at twice itself. The verdict: ȳ past the
+    limit, of one sign, for half `time_constant` (after a first `time_constant` of steady readings
+    and 15 s of the RMS), and the fast mean grown meanwhile, from the innovations' mean over the
+    last FAST_S/2 when ȳ went past (a step's edge is then behind it), by more than GROWTH_SHARE of
+    the limit in ȳ's direction. Not drifts: noise (zero mean); a wave (ȳ swings about zero); a noisy
+    or lagging card (its spread raises the limit); a compass's step or jump, a coarse compass's
+    resolution steps (the innovation stays or decays, it does not grow). A gap longer than
+    `time_constant` starts over."""
 
     FAST_S = 2.0
     SLOPE_S = 3.0
@@ -43,7 +47,7 @@ class HeadingDrift:
 
     __slots__ = ("_time_constant", "_sigmas", "_floor", "_time", "_since", "_mean_sum", "_weight", "_fast",
                  "_square_sum", "_square_weight", "_spread_since", "_past", "_noise_scale_before", "_headings",
-                 "_recent", "_recent_sum")
+                 "_recent", "_recent_sum", "_mean_square_sum")
 
     def __init__(self, time_constant: float, sigmas: float, floor: float) -> None:
         self._time_constant = time_constant
@@ -74,13 +78,24 @@ class HeadingDrift:
         self._mean_sum = self._weight = self._fast = self._recent_sum = 0.0
         self._recent: deque[tuple[float, float]] = deque()  # (time, innovation) over the last FAST_S
         if spread:
-            self._square_sum = self._square_weight = self._spread_since = 0.0
+            self._square_sum = self._square_weight = self._spread_since = self._mean_square_sum = 0.0
         # While ȳ is past the limit: (since when, the fast mean then, ȳ's sign).
         self._past: tuple[float, float, float] | None = None
         self._noise_scale_before = 1.0
 
     @property
     def limit(self) -> float:
+        """What ȳ must pass: max(sigmas × ȳ's own RMS, floor). The mean's spread, not the innovation's:
+        a known latency's retrodicted innovation is wide but white (frigate SS4, 1 s: RMS 0.70°, ȳ's
+        0.095°), and 3 × the innovation's RMS (2°) let a 0.3°/s step run the ship 10° off unfound."""
+        if self._square_weight <= 0.0:
+            return self._floor
+        return max(self._sigmas * math.sqrt(self._mean_square_sum / self._square_weight), self._floor)
+
+    @property
+    def _spread_limit(self) -> float:
+        """max(sigmas × the innovation's RMS, floor): ȳ is fed the innovation clipped at twice this,
+        and the RMSs are fed while ȳ is within half of it."""
         if self._square_weight <= 0.0:
             return self._floor
         return max(self._sigmas * math.sqrt(self._square_sum / self._square_weight), self._floor)
@@ -97,8 +112,8 @@ class HeadingDrift:
                 self._spread_since = time
         dt = max(0.0, time - self._time)
         self._time = max(self._time, time)
-        limit = self.limit
-        y = min(max(innovation, -2.0 * limit), 2.0 * limit)
+        limit, spread_limit = self.limit, self._spread_limit
+        y = min(max(innovation, -2.0 * spread_limit), 2.0 * spread_limit)
         a = min(1.0, max(dt, 0.01) / self._time_constant)  # the first reading: the weight of 10 ms
         self._mean_sum += a * (y - self._mean_sum)
         self._weight += a * (1.0 - self._weight)
@@ -111,20 +126,36 @@ class HeadingDrift:
             self._recent_sum -= recent.popleft()[1]
         self._fast = self._recent_sum / len(recent)
         mean = self._mean_sum / self._weight
-        if abs(mean) <= 0.5 * limit and abs(self._fast) <= limit:
+        if abs(mean) <= 0.5 * spread_limit and abs(self._fast) <= spread_limit:
             self._noise_scale_before = noise_scale  # before a ramp has raised it
-            # Clipped at twice the RMS it has: a noisier compass still raises it (to ~0.93 of its
+            # Each clipped at twice the RMS it has: a noisier compass still raises it (to ~0.93 of its
             # true RMS), a ramp's first seconds hardly do.
-            rms = math.sqrt(self._square_sum / self._square_weight) if self._square_weight > 0.0 else self._floor
-            spread = min(abs(innovation), 2.0 * max(rms, self._floor / self._sigmas))
+            least = self._floor / self._sigmas
             b = min(1.0, max(dt, 0.01) / self.SPREAD_S)
+            if self._square_weight > 0.0:
+                rms = math.sqrt(self._square_sum / self._square_weight)
+                mean_rms = math.sqrt(self._mean_square_sum / self._square_weight)
+            else:
+                rms = mean_rms = least
+            spread = min(abs(innovation), 2.0 * max(rms, least))
             self._square_sum += b * (spread * spread - self._square_sum)
+            # ȳ's own, not while past its limit (a drift must not raise its own bar); not within
+            # half of it, as the innovation's is: that bar, set by ȳ's spread, shrinks to the floor.
+            mean_spread = min(abs(mean), 2.0 * max(mean_rms, least)) if abs(mean) <= limit else mean_rms
+            self._mean_square_sum += b * (mean_spread * mean_spread - self._mean_square_sum)
             self._square_weight += b * (1.0 - self._square_weight)
         warm = min(self._time - self._since, self._time - self._spread_since - self.SPREAD_WARM_S)
         if warm < self._time_constant or abs(mean) <= limit:
             self._past = None
         elif self._past is None or self._past[2] * mean < 0.0:
-            self._past = (self._time, self._fast, math.copysign(1.0, mean))
+            self._past = (self._time, self._latest(), math.copysign(1.0, mean))
+
+    def _latest(self) -> float:
+        """The innovations' mean over the last half of FAST_S: what growth is measured from. (From the
+        fast mean, a coarse compass's 2° step, ȳ past the 0.5° floor 1.7 s after it, still grew.)"""
+        since = self._time - 0.5 * self.FAST_S
+        latest = [y for t, y in self._recent if t >= since]
+        return sum(latest) / len(latest)
 
     def mean(self, now: float) -> float | None:
         """ȳ (rad), if the readings are recent (within `time_constant` of `now`); else None."""

@@ -74,8 +74,9 @@ class EstimatorSettings:
     max_noise_scale: float = 1e4
     # A step in the gyro's bias (bias_drift.py): a heading source's innovation that ramps while
     # the ship holds a course (by the estimate or by the compass: the slower turns under
-    # drift_steady_rate) — its mean over drift_time past max(drift_sigmas × its own RMS over 60 s,
-    # drift_floor rad) for half drift_time, and growing — moves the bias by the gyro's turn less the
+    # drift_steady_rate) — its mean over drift_time past max(drift_sigmas × that mean's own RMS over
+    # 60 s, drift_floor rad) for half drift_time, growing, and no faster than twice the gyro's turn
+    # less the compass's, the way the innovation runs — moves the bias by the gyro's turn less the
     # compass's, resets the covariances of the bias, ψ and the disturbance, and takes back the
     # source's noise scale to what it was before (`drift_found`; the daemon then replays from before
     # the ramp with the bias moved). drift_floor 0: off.

@@ -71,17 +71,29 @@ def test_what_does_not_ramp_is_not_a_drift(name: str, innovation) -> None:
     assert not _verdicts(innovation, 120.0), name
 
 
-def test_the_limit_is_the_innovations_own_spread_and_a_turn_keeps_it() -> None:
-    """A compass noisier than configured (a fluxgate's 1° against 0.2°): its RMS, not S, sets the limit."""
-    rng = np.random.default_rng(4)
-    drift = _drift()
-    for k in range(900):
-        drift.observe(0.1 * k, math.radians(1.0) * rng.standard_normal())
-    assert math.degrees(drift.limit) == pytest.approx(3.0, rel=0.2)
-    drift.forget(spread=False)
-    assert math.degrees(drift.limit) == pytest.approx(3.0, rel=0.2)
-    drift.forget()
-    assert drift.limit == pytest.approx(math.radians(0.5))  # the floor, until something is read
+def test_the_limit_is_the_means_own_spread_and_a_turn_keeps_it() -> None:
+    """The limit is sigmas × ȳ's RMS. A compass's white noise averages out of ȳ (1°, 10 Hz: ȳ's RMS
+    1°/√(2·5 s·10 Hz) = 0.1°, under the floor); a wander does not (1° with a 1 s correlation time:
+    ȳ's RMS 1°·√(1/(1 + 5)) = 0.41°, fed clipped at twice itself ~0.93 of that: the limit 1.14°)."""
+    rng, wander_rng = np.random.default_rng(4), np.random.default_rng(5)
+    white, wander = _drift(), _drift()
+    phi = math.exp(-0.1 / 1.0)
+    slow = 0.0
+    limits = []
+    for k in range(6000):
+        white.observe(0.1 * k, math.radians(1.0) * rng.standard_normal())
+        slow = phi * slow + math.sqrt(1.0 - phi * phi) * math.radians(1.0) * wander_rng.standard_normal()
+        wander.observe(0.1 * k, slow)
+        limits.append(wander.limit)
+    expected = math.radians(3.0 * 0.93 * math.sqrt(1.0 / 6.0))
+    assert white.limit == pytest.approx(math.radians(0.5))
+    assert np.mean(limits[1000:]) == pytest.approx(expected, rel=0.15)  # the last value is ±15% of it
+    assert not white.drifting() and not wander.drifting()
+    before = wander.limit
+    wander.forget(spread=False)
+    assert wander.limit == before
+    wander.forget()
+    assert wander.limit == pytest.approx(math.radians(0.5))  # the floor, until something is read
 
 
 def test_a_gap_starts_the_watch_over() -> None:
@@ -226,6 +238,29 @@ def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, ca
         assert rig.status("gyrocompass").healthy and rig.status("rate_gyro").healthy
     else:  # the contrast: the old estimator let the ship run off (and circle, given time)
         assert not estimator.bias_relearned and not taken_back and worst > 30.0
+
+
+@pytest.mark.parametrize(("vessel", "step_deg_s"), [("frigate", 0.3), ("mariner", -1.0)])
+def test_a_gyro_bias_step_is_found_through_a_known_heading_latency(tmp_path: Path, vessel: str,
+                                                                    step_deg_s: float) -> None:
+    """Fake-clock daemon, SS4, the gyrocompass 1 s late and configured so (`[lags] heading_s`): its
+    retrodicted innovation is wide (frigate: RMS 0.7°) but white, so ȳ's own spread, not the
+    innovation's, sets the limit. Measured 1.9° (frigate) and 0.3° (Mariner) off at worst; with the
+    limit at 3 × the innovation's RMS the frigate's step went unfound (10.2° and running off) and the
+    Mariner's was found 26 s late (11.5°)."""
+    rig = engaged_quiet(tmp_path, vessel, 4, extra="[lags]\nheading_s = 1.0\n")
+    start = rig.true_heading_deg()
+    step = math.radians(step_deg_s)
+    rig.filters.append(lambda source, value: value + step if source == "rate_gyro" else value)
+    worst = 0.0
+    for _ in range(200):
+        rig.step(1.0)
+        worst = max(worst, abs(rig.true_heading_deg() - start))
+    estimator = rig.daemon.assembly.loop.estimator
+    assert estimator.bias_relearned == {"gyrocompass": 1}
+    assert estimator.drift_found is not None and estimator.drift_found.time < 80.0 + 20.0
+    assert worst < 4.0
+    assert math.degrees(estimator.estimate().gyro_bias) == pytest.approx(0.03 + step_deg_s, abs=0.05)
 
 
 def test_the_daemon_finds_a_gyro_bias_step_in_a_course_change(tmp_path: Path) -> None:
