@@ -55,6 +55,7 @@ from .results import HeadingEstimate, UpdateResult
 
 logger = logging.getLogger(__name__)
 WITNESS_RATIO = 1.0 / 3.0   # a witness rejected by less than this share of the jump's innovation blocks re-acquisition
+RAMP_PER_CORRECTION = 2.0   # a drift's innovation ramps at no more than this × the gyro's excess turn
 
 
 _INPUT_RESULT = UpdateResult(accepted=True, innovation=None, nis=None)
@@ -444,6 +445,11 @@ class HeadingEstimator(KalmanKernel):
         ramp, began = drift.ramp_rate(), drift.since - st.drift_time  # ȳ lags the ramp by its averaging time
         gyro_turn = self._gyro_turn(time)
         correction = 0.0 if gyro_turn is None else gyro_turn - compass_rate
+        if correction * own >= 0.0 or ramp > RAMP_PER_CORRECTION * abs(correction):
+            # The gyro's excess turn does not explain the ramp: while the gyro is trusted ψ̂ runs off
+            # at no more than it (measured 0.1–1.05 ×), so the estimate runs off for another reason (the
+            # 12 m boat 1 s late in a wind step: 0.75°/s against 0.22°/s, ȳ 11°).
+            return
         self._x[BIAS] += correction
         bias_var = min(st.initial_gyro_bias_std**2,
                        max(self._P.item(BIAS, BIAS), (0.5 * correction) ** 2, (2.0 * ramp) ** 2))

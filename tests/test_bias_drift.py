@@ -132,6 +132,25 @@ def test_a_gyro_bias_step_is_relearned_from_the_compass(step_deg_s: float) -> No
     assert off.noise_scales["gyrocompass"] > 1000.0
 
 
+@pytest.mark.parametrize("gyro_says", ["nothing", "the other way"])
+def test_a_ramp_the_gyros_turn_does_not_explain_is_not_relearned(monkeypatch: pytest.MonkeyPatch,
+                                                                 gyro_says: str) -> None:
+    """ψ̂ runs off a compass at no more than the gyro's excess turn while the gyro is trusted; a ramp
+    the gyro's turn over the same 3 s does not explain (none, or of the wrong sign) is the
+    estimate running off for another reason, and moves no bias. (Bench: the 12 m boat 1 s late in a
+    wind step, ȳ 11° ramping at 0.75°/s against a gyro excess of 0.22°/s, re-learned once: LQG's J +6 %.)"""
+    real = HeadingEstimator._gyro_turn
+    share = {"nothing": None, "the other way": -1.0}[gyro_says]
+
+    def gyro_turn(self: HeadingEstimator, end: float) -> float | None:
+        turn = real(self, end)  # the ship holds its course: the gyro's turn is its bias's excess
+        return None if turn is None or share is None else share * turn
+
+    monkeypatch.setattr(HeadingEstimator, "_gyro_turn", gyro_turn)
+    est, worst = _bias_step(EstimatorSettings(), STEP)
+    assert not est.bias_relearned and worst > 10.0
+
+
 def test_a_steady_ship_with_a_steady_gyro_relearns_nothing() -> None:
     est = HeadingEstimator(MODEL)
     feed(est, steady_readings(1.0, 300.0, seed=11, bias=BIAS))
