@@ -423,8 +423,14 @@ class HeadingEstimator(KalmanKernel):
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
         drift.heading(time, value)  # the reading's own time: a back-dated one's slope is of its interval
         compass_rate = drift.compass_rate()
-        if compass_rate is None or (source not in st.drift_in_turns
-                                    and not holding_a_course(self._x.item(RATE), compass_rate, st.drift_steady_rate)):
+        estimated_rate, gyro_turn = self._x.item(RATE), self._gyro_turn(time)
+        # The compass's turn less the wave yaw the gyro saw over the same interval (the gyro's turn less
+        # r̂): its own carries the waves (frigate SS4: ±0.4°/s over 3 s), which, agreeing by chance with
+        # a biased r̂, read as a turn and kept restarting the watch (+1°/s found after 21 s, 31° off).
+        ship_rate = compass_rate if compass_rate is None or gyro_turn is None else \
+            compass_rate - (gyro_turn - estimated_rate)
+        if ship_rate is None or (source not in st.drift_in_turns
+                                 and not holding_a_course(estimated_rate, ship_rate, st.drift_steady_rate)):
             drift.forget(spread=False)  # a turn: a card's lag (or one nobody configured), not a drift
             return
         noise = self._noise.get(source)
@@ -443,7 +449,6 @@ class HeadingEstimator(KalmanKernel):
         # yaw in both alike), and its uncertainty made as large as that and the innovation's ramp say —
         # not the start-up value.
         ramp, began = drift.ramp_rate(), drift.since - st.drift_time  # ȳ lags the ramp by its averaging time
-        gyro_turn = self._gyro_turn(time)
         correction = 0.0 if gyro_turn is None else gyro_turn - compass_rate
         if correction * own >= 0.0 or ramp > RAMP_PER_CORRECTION * abs(correction):
             # The gyro's excess turn does not explain the ramp: while the gyro is trusted ψ̂ runs off

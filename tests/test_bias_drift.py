@@ -234,7 +234,7 @@ def test_settings_reject_a_nonsense_drift_check() -> None:
 
 
 @pytest.mark.parametrize(("vessel", "step_deg_s", "drift_deg"), [
-    ("tanker", 0.3, 0.5), ("mariner", -1.0, 0.5), ("tanker", 0.3, 0.0), ("mariner", -1.0, 0.0)])
+    ("tanker", 0.3, 0.5), ("mariner", -1.0, 0.5), ("frigate", 1.0, 0.5), ("tanker", 0.3, 0.0), ("mariner", -1.0, 0.0)])
 def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, caplog: pytest.LogCaptureFixture,
                                                               vessel: str, step_deg_s: float, drift_deg: float) -> None:
     """Fake-clock daemon, SS4: the gyro's bias steps, the gyrocompass stays healthy. The drift found,
@@ -252,7 +252,9 @@ def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, ca
     taken_back = [r for r in caplog.records if "the gyro's bias moved" in r.getMessage()]
     if drift_deg > 0.0:
         assert estimator.bias_relearned == {"gyrocompass": 1} and len(taken_back) == 1
-        assert worst < 4.0  # measured 0.5° (tanker), 2.9° (Mariner)
+        # Measured 1.0° (tanker), 3.1° (Mariner), 2.2° (frigate: 31° while the watch took the compass's
+        # own 3 s turn, waves and all, for the ship's — agreeing by chance with the biased r̂, a turn).
+        assert worst < 4.0
         assert math.degrees(estimator.estimate().gyro_bias) == pytest.approx(0.03 + step_deg_s, abs=0.05)
         assert rig.status("gyrocompass").healthy and rig.status("rate_gyro").healthy
     else:  # the contrast: the old estimator let the ship run off (and circle, given time)
