@@ -64,12 +64,19 @@ class HeadingDrift:
 
     def compass_rate(self) -> float | None:
         """The source's turn over the last SLOPE_S (rad/s); None before half of that is read."""
-        if len(self._headings) < 2:
+        window = self.compass_window()
+        if window is None:
             return None
         (t0, v0), (t1, v1) = self._headings[0], self._headings[-1]
-        if t1 - t0 < 0.5 * self.SLOPE_S:
-            return None
         return wrap_pi(v1 - v0) / (t1 - t0)
+
+    def compass_window(self) -> tuple[float, float] | None:
+        """The times of the readings `compass_rate` is taken between (the gyro's turn is taken over the
+        same, for the wave yaw to be in both alike); None before half of SLOPE_S is read."""
+        if len(self._headings) < 2:
+            return None
+        t0, t1 = self._headings[0][0], self._headings[-1][0]
+        return None if t1 - t0 < 0.5 * self.SLOPE_S else (t0, t1)
 
     def forget(self, spread: bool = True) -> None:
         """Drop the means (and with `spread` the RMS too: a turn keeps it, a new state does not)."""

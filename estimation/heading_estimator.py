@@ -400,11 +400,11 @@ class HeadingEstimator(KalmanKernel):
             noise = self._noise[source] = NoiseScale(s.noise_adaptation_readings, s.max_noise_scale, s.soft_gate)
         return noise
 
-    def _gyro_turn(self, end: float) -> float | None:
-        """The turn the gyro says over the SLOPE_S up to `end` (its mean reading less b̂; rad/s): over the
-        same interval as the compass's own turn, the wave yaw is in both alike. None without readings."""
-        window = [(time, value) for time, value in self._gyro_readings if end - HeadingDrift.SLOPE_S <= time <= end]
-        if len(window) < 2 or window[-1][0] - window[0][0] < 0.5 * HeadingDrift.SLOPE_S:
+    def _gyro_turn(self, start: float, end: float) -> float | None:
+        """The turn the gyro says from `start` to `end` (its mean reading less b̂; rad/s): over the
+        compass's own interval, the wave yaw is in both alike. None without readings over half of it."""
+        window = [(time, value) for time, value in self._gyro_readings if start <= time <= end]
+        if len(window) < 2 or window[-1][0] - window[0][0] < 0.5 * (end - start):
             return None
         return sum(value for _, value in window) / len(window) - self._x.item(BIAS)
 
@@ -422,8 +422,8 @@ class HeadingEstimator(KalmanKernel):
         if drift is None:
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
         drift.heading(time, value)  # the reading's own time: a back-dated one's slope is of its interval
-        compass_rate = drift.compass_rate()
-        estimated_rate, gyro_turn = self._x.item(RATE), self._gyro_turn(time)
+        compass_rate, window = drift.compass_rate(), drift.compass_window()
+        estimated_rate, gyro_turn = self._x.item(RATE), None if window is None else self._gyro_turn(*window)
         # The compass's turn less the wave yaw the gyro saw over the same interval (the gyro's turn less
         # r̂): its own carries the waves (frigate SS4: ±0.4°/s over 3 s), which, agreeing by chance with
         # a biased r̂, read as a turn and kept restarting the watch (+1°/s found after 21 s, 31° off).

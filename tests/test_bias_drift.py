@@ -142,8 +142,8 @@ def test_a_ramp_the_gyros_turn_does_not_explain_is_not_relearned(monkeypatch: py
     real = HeadingEstimator._gyro_turn
     share = {"nothing": None, "the other way": -1.0}[gyro_says]
 
-    def gyro_turn(self: HeadingEstimator, end: float) -> float | None:
-        turn = real(self, end)  # the ship holds its course: the gyro's turn is its bias's excess
+    def gyro_turn(self: HeadingEstimator, start: float, end: float) -> float | None:
+        turn = real(self, start, end)  # the ship holds its course: the gyro's turn is its bias's excess
         return None if turn is None or share is None else share * turn
 
     monkeypatch.setattr(HeadingEstimator, "_gyro_turn", gyro_turn)
