@@ -47,7 +47,7 @@ class HeadingDrift:
 
     __slots__ = ("_time_constant", "_sigmas", "_floor", "_time", "_since", "_mean_sum", "_weight", "_fast",
                  "_square_sum", "_square_weight", "_spread_since", "_past", "_noise_scale_before", "_headings",
-                 "_recent", "_recent_sum", "_mean_square_sum")
+                 "_recent", "_recent_sum", "_mean_square_sum", "_refused")
 
     def __init__(self, time_constant: float, sigmas: float, floor: float) -> None:
         self._time_constant = time_constant
@@ -88,6 +88,7 @@ class HeadingDrift:
             self._square_sum = self._square_weight = self._spread_since = self._mean_square_sum = 0.0
         # While ȳ is past the limit: (since when, the fast mean then, ȳ's sign).
         self._past: tuple[float, float, float] | None = None
+        self._refused = False
         self._noise_scale_before = 1.0
 
     @property
@@ -153,9 +154,9 @@ class HeadingDrift:
             self._square_weight += b * (1.0 - self._square_weight)
         warm = min(self._time - self._since, self._time - self._spread_since - self.SPREAD_WARM_S)
         if warm < self._time_constant or abs(mean) <= limit:
-            self._past = None
+            self._past, self._refused = None, False
         elif self._past is None or self._past[2] * mean < 0.0:
-            self._past = (self._time, self._latest(), math.copysign(1.0, mean))
+            self._past, self._refused = (self._time, self._latest(), math.copysign(1.0, mean)), False
 
     def _latest(self) -> float:
         """The innovations' mean over the last half of FAST_S: what growth is measured from. (From the
@@ -171,9 +172,16 @@ class HeadingDrift:
         return self._mean_sum / self._weight
 
     def drifting(self) -> bool:
-        if self._past is None or self._time - self._past[0] < 0.5 * self._time_constant:
+        if self._past is None or self._refused or self._time - self._past[0] < 0.5 * self._time_constant:
             return False
         return self._past[2] * (self._fast - self._past[1]) > GROWTH_SHARE * self.limit
+
+    def refuse(self) -> None:
+        """This excursion is not a drift (the gyro's turn does not explain it): no verdict until ȳ is
+        back within the limit, or past it the other way. Asked again on every reading, the gyro's
+        3 s turn (a fresh draw of the compass's noise each time) and a ramp rate that falls as the
+        excursion lasts would let a persisting one through in the end."""
+        self._refused = True
 
     @property
     def since(self) -> float | None:

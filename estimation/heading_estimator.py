@@ -454,6 +454,7 @@ class HeadingEstimator(KalmanKernel):
             # The gyro's excess turn does not explain the ramp: while the gyro is trusted ψ̂ runs off
             # at no more than it (measured 0.1–1.05 ×), so the estimate runs off for another reason (the
             # 12 m boat 1 s late in a wind step: 0.75°/s against 0.22°/s, ȳ 11°).
+            drift.refuse()
             return
         self._x[BIAS] += correction
         bias_var = min(st.initial_gyro_bias_std**2,

@@ -55,6 +55,9 @@ def test_a_ramping_innovation_is_a_drift_and_its_rate_is_measured() -> None:
     assert drift.drifting() and drift.since is not None
     assert math.degrees(drift.ramp_rate()) == pytest.approx(0.2, rel=0.3)
     assert drift.mean(29.9) is not None and drift.mean(35.0) is None  # not read for 5 s: no say
+    drift.refuse()  # the estimator's word: not this excursion
+    drift.observe(30.0, math.radians(0.2) * 10.0)
+    assert not drift.drifting() and drift.since is not None
     drift.forget()
     assert not drift.drifting() and drift.mean(29.9) is None
 
@@ -132,15 +135,17 @@ def test_a_gyro_bias_step_is_relearned_from_the_compass(step_deg_s: float) -> No
     assert off.noise_scales["gyrocompass"] > 1000.0
 
 
-@pytest.mark.parametrize("gyro_says", ["nothing", "the other way"])
+@pytest.mark.parametrize("gyro_says", ["nothing", "the other way", "a tenth of it"])
 def test_a_ramp_the_gyros_turn_does_not_explain_is_not_relearned(monkeypatch: pytest.MonkeyPatch,
                                                                  gyro_says: str) -> None:
     """ψ̂ runs off a compass at no more than the gyro's excess turn while the gyro is trusted; a ramp
-    the gyro's turn over the same 3 s does not explain (none, or of the wrong sign) is the
-    estimate running off for another reason, and moves no bias. (Bench: the 12 m boat 1 s late in a
+    the gyro's turn over the same 3 s does not explain (none, of the wrong sign, a tenth of it: the ramp
+    is then more than twice the gyro's excess) is the estimate running off for another reason, and
+    moves no bias — refused once, not asked again while the excursion lasts (asked on every reading,
+    the tenth passed in the end). (Bench: the 12 m boat 1 s late in a
     wind step, ȳ 11° ramping at 0.75°/s against a gyro excess of 0.22°/s, re-learned once: LQG's J +6 %.)"""
     real = HeadingEstimator._gyro_turn
-    share = {"nothing": None, "the other way": -1.0}[gyro_says]
+    share = {"nothing": None, "the other way": -1.0, "a tenth of it": 0.1}[gyro_says]
 
     def gyro_turn(self: HeadingEstimator, start: float, end: float) -> float | None:
         turn = real(self, start, end)  # the ship holds its course: the gyro's turn is its bias's excess
