@@ -257,7 +257,7 @@ def test_the_daemon_holds_its_course_through_a_gyro_bias_step(tmp_path: Path, ca
     taken_back = [r for r in caplog.records if "the gyro's bias moved" in r.getMessage()]
     if drift_deg > 0.0:
         assert estimator.bias_relearned == {"gyrocompass": 1} and len(taken_back) == 1
-        # Measured 1.0° (tanker), 3.1° (Mariner), 2.2° (frigate: 31° while the watch took the compass's
+        # Measured 1.1° (tanker), 3.6° (Mariner), 2.5° (frigate: 31° while the watch took the compass's
         # own 3 s turn, waves and all, for the ship's — agreeing by chance with the biased r̂, a turn).
         assert worst < 4.0
         assert math.degrees(estimator.estimate().gyro_bias) == pytest.approx(0.03 + step_deg_s, abs=0.05)
@@ -271,7 +271,7 @@ def test_a_gyro_bias_step_is_found_through_a_known_heading_latency(tmp_path: Pat
                                                                     step_deg_s: float) -> None:
     """Fake-clock daemon, SS4, the gyrocompass 1 s late and configured so (`[lags] heading_s`): its
     retrodicted innovation is wide (frigate: RMS 0.7°) but white, so ȳ's own spread, not the
-    innovation's, sets the limit. Measured 1.9° (frigate) and 0.3° (Mariner) off at worst; with the
+    innovation's, sets the limit. Measured 2.1° (frigate) and 0.3° (Mariner) off at worst; with the
     limit at 3 × the innovation's RMS the frigate's step went unfound (10.2° and running off) and the
     Mariner's was found 26 s late (11.5°)."""
     rig = engaged_quiet(tmp_path, vessel, 4, extra="[lags]\nheading_s = 1.0\n")
