@@ -202,8 +202,9 @@ class HeadingDrift:
 
 def holding_a_course(estimated_rate: float, compass_rate: float, steady_rate: float) -> bool:
     """The ship holds a course by the estimate or by the compass (its turn less the wave yaw the gyro
-    saw meanwhile: HeadingEstimator._watch_drift; the slower one turns under steady_rate), or the two disagree on the turn by more than half of it: a real turn shows in both,
-    alike (a card's lag delays it a little); a step in the gyro's bias shows in one — the compass
+    saw meanwhile: HeadingEstimator._watch_drift; the slower one turns under steady_rate), or the two
+    disagree on the turn by more than half of it: a real turn shows in both, alike (a card's lag
+    delays it a little); a step in the gyro's bias shows in one — the compass
     turns while the law holds the biased estimate steady, or the estimate turns while the compass
     does not — or in both at rates Δb apart."""
     slower, faster = sorted((abs(estimated_rate), abs(compass_rate)))

@@ -445,13 +445,13 @@ class HeadingEstimator(KalmanKernel):
         since = self._time - st.drift_time
         if any(other != source and t >= since for other, (t, _) in self._last_rejected[Measures.HEADING].items()):
             return  # another compass gated out meanwhile: the estimate is disputed, its mean unknown
-        # The bias is moved by what the gyro's turn exceeds the compass's by (both over SLOPE_S, the wave
-        # yaw in both alike), and its uncertainty made as large as that and the innovation's ramp say —
-        # not the start-up value.
         if window is None or drift.since is None or window[0] < drift.since:
             # Not before the compass's 3 s window lies wholly after ȳ went past: a compass's step just
             # before would be in its turn (5° in 3 s: a 1.7°/s "excess" of the gyro, of the step's sign).
             return
+        # The bias is moved by what the gyro's turn exceeds the compass's by (both over SLOPE_S, the wave
+        # yaw in both alike), and its uncertainty made as large as that and the innovation's ramp say —
+        # not the start-up value.
         ramp, began = drift.ramp_rate(), drift.since - st.drift_time  # ȳ lags the ramp by its averaging time
         correction = 0.0 if gyro_turn is None else gyro_turn - compass_rate
         if correction * own >= 0.0 or ramp > RAMP_PER_CORRECTION * abs(correction):
