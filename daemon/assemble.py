@@ -416,8 +416,11 @@ def estimator(config: Config, profile: VesselProfile, initial_gyro_bias: float =
                if est.wave_yaw_tracking and not est.wave_tracking else {}),
             initial_gyro_bias=initial_gyro_bias,
             drift_floor=rad(est.bias_drift_deg),  # 0: the drift check off
-            # Not a magnetic compass read through an uncompensated card (EstimatorSettings.drift_sources).
-            drift_sources=frozenset({"gyrocompass"} | ({"magnetic"} if card_lag_compensation(config) else set())),
+            drift_sources=frozenset({"gyrocompass", "magnetic"}),
+            # A magnetic compass read through an uncompensated card: its turn against the gyro's through
+            # the card's lag (compensated, the reading mapper has taken the lag out already).
+            drift_card_lags=((("magnetic", config.lags.magnetic_card_s),)
+                             if config.lags.magnetic_card_s > 0.0 and card_lag_compensation(config) is None else ()),
             # No card's lag: watched in a turn too, if asked (an unconfigured lag there is a false drift).
             drift_in_turns=frozenset({"gyrocompass"}) if est.bias_drift_in_turns else frozenset(),
             # Back-dated readings (known latency) must stay within the filter's retrodiction window.

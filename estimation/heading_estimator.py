@@ -121,7 +121,11 @@ class HeadingEstimator(KalmanKernel):
         self._drift: dict[str, HeadingDrift] = {}
         # (time, rad/s) over HeadingDrift.SLOPE_S and the oldest reading age: a back-dated heading's slope
         # is compared with the gyro over the same interval
-        self._gyro_readings: deque[tuple[float, float]] = deque()
+        self._gyro_readings: deque[tuple[float, float, tuple[float, ...]]] = deque()
+        # With each, the gyro's rate through each card's lag (EstimatorSettings.drift_card_lags), and
+        # that lag's state: (its first reading's time, its latest's, the lagged rates); None: not begun.
+        self._card_index = {source: i for i, (source, _) in enumerate(self.settings.drift_card_lags)}
+        self._gyro_lag: tuple[float, float, tuple[float, ...]] | None = None
         self.bias_relearned: dict[str, int] = {}
         self.drift_found: BiasDrift | None = None  # the latest (the daemon takes the estimate back to its `since`)
         self._waves: WaveTracker | None = None
@@ -203,6 +207,7 @@ class HeadingEstimator(KalmanKernel):
         for drift in self._drift.values():  # the means since the checkpoint are not this state's; the RMS is the compass's
             drift.forget(spread=False)
         self._gyro_readings.clear()  # given again by the replay
+        self._gyro_lag = None
 
     def update(self, reading: Reading, *, learn: bool = True) -> UpdateResult:
         """Predict to reading.time, then use the reading (see the module docstring).
@@ -256,7 +261,7 @@ class HeadingEstimator(KalmanKernel):
         nis = y * y / s
         if measures is Measures.RATE and self.settings.drift_floor > 0.0:
             readings = self._gyro_readings
-            readings.append((reading.time, value))
+            readings.append((reading.time, value, self._lag_gyro(reading.time, value)))
             while reading.time - readings[0][0] > HeadingDrift.SLOPE_S + self.settings.max_reading_age:
                 readings.popleft()
         if nis > (self.settings.soft_gate if self.one_gate else self.settings.gate):
@@ -343,6 +348,7 @@ class HeadingEstimator(KalmanKernel):
         self.generation += 1
         self._drift.clear()  # a new state: its innovations start afresh
         self._gyro_readings.clear()
+        self._gyro_lag = None
         self._P = np.diag(diagonal)
         self._time = reading.time
         self._accepted(Measures.HEADING, reading.source)
@@ -400,12 +406,38 @@ class HeadingEstimator(KalmanKernel):
             noise = self._noise[source] = NoiseScale(s.noise_adaptation_readings, s.max_noise_scale, s.soft_gate)
         return noise
 
-    def _gyro_turn(self, start: float, end: float) -> float | None:
+    def _lag_gyro(self, time: float, rate: float) -> tuple[float, ...]:
+        """The gyro's rate through each card's lag (exact step of τ·L̇ = r − L, r held since the last)."""
+        lags = self.settings.drift_card_lags
+        if not lags:
+            return ()
+        state = self._gyro_lag
+        if state is None:
+            lagged = tuple(rate for _ in lags)
+            self._gyro_lag = (time, time, lagged)
+            return lagged
+        began, last, previous = state
+        dt = max(0.0, time - last)
+        lagged = tuple(before + (1.0 - math.exp(-dt / tau)) * (rate - before)
+                       for before, (_, tau) in zip(previous, lags))
+        self._gyro_lag = (began, max(time, last), lagged)
+        return lagged
+
+    def _gyro_turn(self, start: float, end: float, card: int | None = None) -> float | None:
         """The turn the gyro says from `start` to `end` (its mean reading less b̂; rad/s): over the
-        compass's own interval, the wave yaw is in both alike. None without readings over half of it."""
-        window = [(time, value) for time, value in self._gyro_readings if start <= time <= end]
+        compass's own interval, the wave yaw is in both alike. None without readings over half of it.
+        `card`: index into EstimatorSettings.drift_card_lags — the gyro's rate through that card's lag,
+        as the card turns (None until the lag has run 2 τ before `start`)."""
+        if card is None:
+            window = [(time, value) for time, value, _ in self._gyro_readings if start <= time <= end]
+        else:
+            state = self._gyro_lag
+            if state is None or start - state[0] < 2.0 * self.settings.drift_card_lags[card][1]:
+                return None
+            window = [(time, lagged[card]) for time, _, lagged in self._gyro_readings if start <= time <= end]
         if len(window) < 2 or window[-1][0] - window[0][0] < 0.5 * (end - start):
             return None
+        # b̂ through a lag is b̂: it moves slowly (and is moved at a verdict, after which the watch restarts).
         return sum(value for _, value in window) / len(window) - self._x.item(BIAS)
 
     def _watch_drift(self, source: str, time: float, value: float, y: float) -> None:
@@ -423,7 +455,9 @@ class HeadingEstimator(KalmanKernel):
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
         drift.heading(time, value)  # the reading's own time: a back-dated one's slope is of its interval
         compass_rate, window = drift.compass_rate(), drift.compass_window()
-        estimated_rate, gyro_turn = self._x.item(RATE), None if window is None else self._gyro_turn(*window)
+        card = self._card_index.get(source)
+        estimated_rate = self._x.item(RATE)
+        gyro_turn = None if window is None else self._gyro_turn(*window, card)
         # The compass's turn less the wave yaw the gyro saw over the same interval (the gyro's turn less
         # r̂): its own carries the waves (frigate SS4: ±0.4°/s over 3 s), which, agreeing by chance with
         # a biased r̂, read as a turn and kept restarting the watch (+1°/s found after 21 s, 31° off).

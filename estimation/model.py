@@ -84,10 +84,14 @@ class EstimatorSettings:
     drift_sigmas: float = 3.0
     drift_floor: float = math.radians(0.5)
     drift_steady_rate: float = math.radians(0.25)
-    # The heading sources watched (None: all). The daemon leaves out a magnetic compass read through
-    # an uncompensated card: the gyro sees the wave yaw the card filters out, and its own RMS puts
-    # the limit so high that a step is found late (review: later and worse than without the rewind).
+    # The heading sources watched (None: all).
     drift_sources: frozenset[str] | None = None
+    # Of those, the ones read through a damped card, each with its lag τ (s): their turn is compared
+    # with the gyro's through the same first-order lag. Compared with the gyro's own turn, a card's
+    # lag reads as a disagreement: a weave or a turn looked like a bias step (a lone 5 s card, 12 m
+    # boat SS2: 18 re-learns in 400 s without a fault), so such a card went unwatched and a 1°/s step
+    # took the Mariner 100° off course in 2 min by its 2 s card.
+    drift_card_lags: tuple[tuple[str, float], ...] = ()
     # Of those, the ones watched in turns too: a compass without a card's lag (a gyrocompass) turns
     # with the ship, so its innovation ramps in a turn only for the gyro — if its latency is known: a
     # lag, a card's or one nobody configured, ramps it in a turn (reviews: re-learned after turns; a 2 s
@@ -148,6 +152,10 @@ class EstimatorSettings:
                 raise ValueError(f"EstimatorSettings.{name} must be positive and finite, got {value!r}")
         if not (math.isfinite(self.drift_floor) and self.drift_floor >= 0.0):
             raise ValueError(f"EstimatorSettings.drift_floor must be >= 0 (0: off) and finite, got {self.drift_floor!r}")
+        for source, lag in self.drift_card_lags:
+            if not (math.isfinite(lag) and lag > 0.0):
+                raise ValueError(f"EstimatorSettings.drift_card_lags: {source}'s lag must be a finite number > 0 s, "
+                                 f"got {lag!r}")
         for name in ("yaw_accel_noise", "disturbance_noise", "gyro_bias_noise"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):

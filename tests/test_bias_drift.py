@@ -147,8 +147,8 @@ def test_a_ramp_the_gyros_turn_does_not_explain_is_not_relearned(monkeypatch: py
     real = HeadingEstimator._gyro_turn
     share = {"nothing": None, "the other way": -1.0, "a tenth of it": 0.1}[gyro_says]
 
-    def gyro_turn(self: HeadingEstimator, start: float, end: float) -> float | None:
-        turn = real(self, start, end)  # the ship holds its course: the gyro's turn is its bias's excess
+    def gyro_turn(self: HeadingEstimator, start: float, end: float, card: int | None = None) -> float | None:
+        turn = real(self, start, end, card)  # the ship holds its course: the gyro's turn is its bias's excess
         return None if turn is None or share is None else share * turn
 
     monkeypatch.setattr(HeadingEstimator, "_gyro_turn", gyro_turn)
@@ -236,6 +236,8 @@ def test_settings_reject_a_nonsense_drift_check() -> None:
         EstimatorSettings(drift_floor=-1.0)
     with pytest.raises(ValueError, match="drift_time"):
         EstimatorSettings(drift_time=0.0)
+    with pytest.raises(ValueError, match="magnetic's lag"):
+        EstimatorSettings(drift_card_lags=(("magnetic", 0.0),))
 
 
 @pytest.mark.parametrize(("vessel", "step_deg_s", "drift_deg"), [
@@ -346,22 +348,71 @@ def test_an_unconfigured_compass_delay_in_turns_relearns_nothing_by_default(tmp_
     assert worst < 8.0
 
 
-@pytest.mark.parametrize(("compensation", "watched"), [("off", {"gyrocompass"}), ("on", {"gyrocompass", "magnetic"})])
-def test_a_magnetic_compass_read_through_an_uncompensated_card_is_not_watched(compensation: str,
-                                                                             watched: set[str]) -> None:
-    """The gyro sees the wave yaw the card filters out, and the card's own RMS puts the limit so high
-    that a step is found late (review: later and worse than without); compensated, the card is the gyro's."""
+@pytest.mark.parametrize(("compensation", "card_s", "card_lags"), [
+    ("off", 2.0, (("magnetic", 2.0),)), ("on", 2.0, ()), ("off", 0.0, ())])
+def test_a_magnetic_compass_is_watched_through_its_card(compensation: str, card_s: float,
+                                                      card_lags: tuple[tuple[str, float], ...]) -> None:
+    """Uncompensated, its turn is compared with the gyro's through the card's lag; compensated (the
+    mapper took the lag out) or without a lag, with the gyro's own."""
     from minorsky.daemon import assemble
     from minorsky.daemon.config import load_vessel, parse_config
 
     from conftest import CONFIG_DIR
 
     config = parse_config({"vessel": "mariner", "daemon": {"heading_sources": ["magnetic"]},
-                           "lags": {"magnetic_card_s": 2.0, "magnetic_card_compensation": compensation},
+                           "lags": {"magnetic_card_s": card_s, "magnetic_card_compensation": compensation},
                            "sim": {"magnetic": {"enabled": True}}})
     estimator = assemble.estimator(config, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml"))
-    assert estimator.settings.drift_sources == frozenset(watched)
+    assert estimator.settings.drift_sources == frozenset({"gyrocompass", "magnetic"})
+    assert estimator.settings.drift_card_lags == card_lags
     assert estimator.settings.drift_in_turns == frozenset()  # by default every compass waits for a steady course
     asked = parse_config({"vessel": "mariner", "estimator": {"bias_drift_in_turns": True}})
     in_turns = assemble.estimator(asked, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml")).settings.drift_in_turns
     assert in_turns == frozenset({"gyrocompass"})  # a card still waits for one
+
+
+def _by_a_lone_card(tmp_path: Path, vessel: str, sea_state: int, card_s: float, seed: int = 1) -> Rig:
+    """`vessel` steering by a magnetic compass alone, read through an uncompensated card of `card_s`
+    (the default: no compensation), no wind step or course change, engaged 20 s in, 80 s on."""
+    extra = ("wind_rudder_deg = 0.0\ncourse_change_deg = 0.0\n"
+             f"[sim.magnetic]\nenabled = true\nlag_s = {card_s}\n[sim.gyrocompass]\nenabled = false\n"
+             f'[daemon]\nheading_sources = ["magnetic"]\n[lags]\nmagnetic_card_s = {card_s}\n')
+    path = write_config(tmp_path, vessel=vessel, sea_state=sea_state, extra=extra)
+    text = path.read_text().replace("seed = 1\n", f"seed = {seed}\n")
+    if vessel != "mariner":
+        text = text.replace("wave_frequency_rad_s = 0.95\n", "")
+    path.write_text(text, encoding="utf-8")
+    rig = Rig(path)
+    assert rig.daemon.assembly.loop.mapper.card is None   # not compensated
+    rig.step(20.0)
+    assert rig.command(command="engage")["mode"] == "auto"
+    rig.step(80.0)
+    return rig
+
+
+def _worst_off_course(rig: Rig, seconds: float) -> float:
+    loop, worst = rig.daemon.assembly.loop, 0.0
+    for _ in range(int(seconds)):
+        rig.step(1.0)
+        worst = max(worst, abs(math.degrees(wrap_pi(rig.vessel.truth().heading_lf - loop.reference_target()))))
+    return worst
+
+
+def test_a_gyro_bias_step_is_found_through_an_uncompensated_card(tmp_path: Path) -> None:
+    """The Mariner by its 2 s card alone, SS4, +1°/s: unwatched, the estimate followed the gyro and the
+    helm went hard over both ways, 99° off in 2 min (62° in the first); now found, 4.3°."""
+    rig = _by_a_lone_card(tmp_path, "mariner", 4, 2.0)
+    rig.filters.append(lambda source, value: value + math.radians(1.0) if source == "rate_gyro" else value)
+    worst = _worst_off_course(rig, 120.0)
+    assert rig.daemon.assembly.loop.estimator.bias_relearned.get("magnetic", 0) >= 1
+    assert worst < 10.0
+
+
+def test_a_weave_read_through_a_slow_card_is_not_a_drift(tmp_path: Path) -> None:
+    """The 12 m boat by a 5 s card alone in SS2 weaves (the card's lag in the loop: 14° off at worst);
+    against the gyro's own turn the card's lag read as a bias step, 18 times in 300 s (52° off).
+    Against the gyro's turn through the same lag: none."""
+    rig = _by_a_lone_card(tmp_path, "fast_boat", 2, 5.0)
+    worst = _worst_off_course(rig, 300.0)
+    assert not rig.daemon.assembly.loop.estimator.bias_relearned
+    assert worst < 20.0
