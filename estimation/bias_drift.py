@@ -14,9 +14,10 @@ from collections import deque
 
 from .angles import wrap_pi
 
-__all__ = ["GROWTH_SHARE", "HeadingDrift", "holding_a_course"]
+__all__ = ["CONFIRM_SHARE", "GROWTH_SHARE", "HeadingDrift", "holding_a_course"]
 
 GROWTH_SHARE = 0.6   # of the limit, the fast mean's growth a drift needs
+CONFIRM_SHARE = 0.5  # of a card's first verdict's correction, the one given again needs (HeadingDrift.arm)
 
 
 class HeadingDrift:
@@ -47,7 +48,7 @@ class HeadingDrift:
 
     __slots__ = ("_time_constant", "_sigmas", "_floor", "_time", "_since", "_mean_sum", "_weight", "_fast",
                  "_square_sum", "_square_weight", "_spread_since", "_past", "_noise_scale_before", "_headings",
-                 "_recent", "_recent_sum", "_mean_square_sum", "_refused")
+                 "_recent", "_recent_sum", "_mean_square_sum", "_refused", "_first_verdict")
 
     def __init__(self, time_constant: float, sigmas: float, floor: float) -> None:
         self._time_constant = time_constant
@@ -62,13 +63,38 @@ class HeadingDrift:
         while self._headings and time - self._headings[0][0] > self.SLOPE_S:
             self._headings.popleft()
 
-    def compass_rate(self) -> float | None:
-        """The source's turn over the last SLOPE_S (rad/s); None before half of that is read."""
-        window = self.compass_window()
-        if window is None:
+    def compass_rate(self, least_squares: bool = False) -> float | None:
+        """The source's turn over the last SLOPE_S (rad/s), from its end readings, or with
+        `least_squares` the slope of them all (a magnetic compass's 0.5° of noise puts ±0.24°/s on the
+        end readings' turn, ±0.16°/s on the slope at 5 Hz); None before half of SLOPE_S is read."""
+        if self.compass_window() is None:
             return None
-        (t0, v0), (t1, v1) = self._headings[0], self._headings[-1]
-        return wrap_pi(v1 - v0) / (t1 - t0)
+        headings = self._headings
+        (t0, first), (t1, last) = headings[0], headings[-1]
+        if not least_squares:
+            return wrap_pi(last - first) / (t1 - t0)
+        return sum(c * wrap_pi(value - first) for c, (_, value) in zip(self._slope_coefficients(), headings))
+
+    def _slope_coefficients(self) -> list[float]:
+        times = [time for time, _ in self._headings]
+        mean = sum(times) / len(times)
+        spread = sum((time - mean) ** 2 for time in times)
+        return [(time - mean) / spread for time in times]
+
+    def turn_weights(self) -> list[tuple[float, float]] | None:
+        """How `compass_rate(least_squares=True)` weighs the ship's rate in time, for the gyro's turn to
+        be taken alike (the wave yaw in both the same): the slope is ∫ r(t)·W(t) dt, W(t) = W_j for
+        t_(j−1) < t ≤ t_j, as [(t_j, W_j)] for j ≥ 1 (W_j = Σ_(k ≥ j) c_k, c_k the slope's coefficient
+        of reading k). None before half of SLOPE_S is read."""
+        if self.compass_window() is None:
+            return None
+        coefficients = self._slope_coefficients()
+        weights, remaining = [], 0.0
+        for (time, _), c in zip(reversed(self._headings), reversed(coefficients)):
+            remaining += c
+            weights.append((time, remaining))
+        weights.reverse()
+        return weights[1:]
 
     def compass_window(self) -> tuple[float, float] | None:
         """The times of the readings `compass_rate` is taken between (the gyro's turn is taken over the
@@ -89,6 +115,7 @@ class HeadingDrift:
         # While ȳ is past the limit: (since when, the fast mean then, ȳ's sign).
         self._past: tuple[float, float, float] | None = None
         self._refused = False
+        self._first_verdict: tuple[float, float] | None = None   # (time, correction), see `confirmed`
         self._noise_scale_before = 1.0
 
     @property
@@ -154,9 +181,10 @@ class HeadingDrift:
             self._square_weight += b * (1.0 - self._square_weight)
         warm = min(self._time - self._since, self._time - self._spread_since - self.SPREAD_WARM_S)
         if warm < self._time_constant or abs(mean) <= limit:
-            self._past, self._refused = None, False
+            self._past, self._refused, self._first_verdict = None, False, None
         elif self._past is None or self._past[2] * mean < 0.0:
             self._past, self._refused = (self._time, self._latest(), math.copysign(1.0, mean)), False
+            self._first_verdict = None
 
     def _latest(self) -> float:
         """The innovations' mean over the last half of FAST_S: what growth is measured from. (From the
@@ -182,6 +210,19 @@ class HeadingDrift:
         3 s turn (a fresh draw of the compass's noise each time) and a ramp rate that falls as the
         excursion lasts would let a persisting one through in the end."""
         self._refused = True
+
+    @property
+    def first_verdict(self) -> tuple[float, float] | None:
+        """(time, correction rad/s) of the verdict a card's compass waits to see again (`arm`); None."""
+        return self._first_verdict
+
+    def arm(self, time: float, correction: float) -> None:
+        """A verdict for a card's compass, to be given again a while later (HeadingEstimator's
+        CARD_CONFIRM_LAGS of the card's τ): a step in the gyro's bias leaves an excess turn that
+        lasts, a compass's step read through the card (a deviation change) one that decays with the
+        card's lag — within its first τ or two the two look the same (review: 2–4° steps re-learned
+        in 16 of 24 runs, 2 s card, the ship up to 14° off). Forgotten with the excursion."""
+        self._first_verdict = (time, correction)
 
     @property
     def since(self) -> float | None:

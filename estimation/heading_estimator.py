@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .adaptation import NoiseScale, WaveTracker
-from .bias_drift import HeadingDrift, holding_a_course
+from .bias_drift import CONFIRM_SHARE, HeadingDrift, holding_a_course
 from .angles import TWO_PI, wrap_2pi
 from .discretisation import (
     BIAS, DIST, PSI, RATE, WAVE, WAVE_RATE, DelayedRow, DiscreteModel, DiscreteStep, measurement_indices,
@@ -56,6 +56,7 @@ from .results import HeadingEstimate, UpdateResult
 logger = logging.getLogger(__name__)
 WITNESS_RATIO = 1.0 / 3.0   # a witness rejected by less than this share of the jump's innovation blocks re-acquisition
 RAMP_PER_CORRECTION = 2.0   # a drift's innovation ramps at no more than this × the gyro's excess turn
+CARD_CONFIRM_LAGS = 2.0     # a card's verdict is given again this many of its τ later (HeadingDrift.arm)
 
 
 _INPUT_RESULT = UpdateResult(accepted=True, innovation=None, nis=None)
@@ -124,7 +125,7 @@ class HeadingEstimator(KalmanKernel):
         self._gyro_readings: deque[tuple[float, float, tuple[float, ...]]] = deque()
         # With each, the gyro's rate through each card's lag (EstimatorSettings.drift_card_lags), and
         # that lag's state: (its first reading's time, its latest's, the lagged rates); None: not begun.
-        self._card_index = {source: i for i, (source, _) in enumerate(self.settings.drift_card_lags)}
+        self._card_index: dict[str, int] = {source: i for i, (source, _) in enumerate(self.settings.drift_card_lags)}
         self._gyro_lag: tuple[float, float, tuple[float, ...]] | None = None
         self.bias_relearned: dict[str, int] = {}
         self.drift_found: BiasDrift | None = None  # the latest (the daemon takes the estimate back to its `since`)
@@ -418,16 +419,21 @@ class HeadingEstimator(KalmanKernel):
             return lagged
         began, last, previous = state
         dt = max(0.0, time - last)
+        if dt > min(tau for _, tau in lags):   # a gap: start again (and wait 2 τ, `_gyro_turn`)
+            self._gyro_lag = None
+            return self._lag_gyro(time, rate)
         lagged = tuple(before + (1.0 - math.exp(-dt / tau)) * (rate - before)
                        for before, (_, tau) in zip(previous, lags))
         self._gyro_lag = (began, max(time, last), lagged)
         return lagged
 
-    def _gyro_turn(self, start: float, end: float, card: int | None = None) -> float | None:
+    def _gyro_turn(self, start: float, end: float, card: int | None = None,
+                   weights: list[tuple[float, float]] | None = None) -> float | None:
         """The turn the gyro says from `start` to `end` (its mean reading less b̂; rad/s): over the
         compass's own interval, the wave yaw is in both alike. None without readings over half of it.
         `card`: index into EstimatorSettings.drift_card_lags — the gyro's rate through that card's lag,
-        as the card turns (None until the lag has run 2 τ before `start`)."""
+        as the card turns (None until the lag has run 2 τ before `start`). `weights`: the compass's
+        slope's weighting in time (HeadingDrift.turn_weights), the gyro's mean weighed alike."""
         if card is None:
             window = [(time, value) for time, value, _ in self._gyro_readings if start <= time <= end]
         else:
@@ -437,8 +443,20 @@ class HeadingEstimator(KalmanKernel):
             window = [(time, lagged[card]) for time, _, lagged in self._gyro_readings if start <= time <= end]
         if len(window) < 2 or window[-1][0] - window[0][0] < 0.5 * (end - start):
             return None
-        # b̂ through a lag is b̂: it moves slowly (and is moved at a verdict, after which the watch restarts).
-        return sum(value for _, value in window) / len(window) - self._x.item(BIAS)
+        # The readings carry the gyro's bias through the lag, and a constant passes a lag unchanged: b̂ is
+        # taken off as it is.
+        if weights is None:
+            return sum(value for _, value in window) / len(window) - self._x.item(BIAS)
+        total = weighted = 0.0
+        interval, last = 0, len(weights) - 1
+        for (before, rate_before), (after, rate_after) in zip(window, window[1:]):
+            middle = 0.5 * (before + after)   # each stretch between two readings, at its middle (trapezoid)
+            while interval < last and middle > weights[interval][0]:
+                interval += 1
+            weight = weights[interval][1] * (after - before)
+            total += weight
+            weighted += weight * 0.5 * (rate_before + rate_after)
+        return None if total <= 0.0 else weighted / total - self._x.item(BIAS)
 
     def _watch_drift(self, source: str, time: float, value: float, y: float) -> None:
         """A heading source's innovation ramping (on a steady course, or in a turn for a source in
@@ -454,10 +472,13 @@ class HeadingEstimator(KalmanKernel):
         if drift is None:
             drift = self._drift[source] = HeadingDrift(st.drift_time, st.drift_sigmas, st.drift_floor)
         drift.heading(time, value)  # the reading's own time: a back-dated one's slope is of its interval
-        compass_rate, window = drift.compass_rate(), drift.compass_window()
+        # A card's source, a magnetic compass, is noisy: its turn is the slope of its readings, the gyro's
+        # weighed alike (from the end readings the noise moved the bias by 0.3–0.6°/s, or hid a step).
         card = self._card_index.get(source)
+        compass_rate, window = drift.compass_rate(least_squares=card is not None), drift.compass_window()
         estimated_rate = self._x.item(RATE)
-        gyro_turn = None if window is None else self._gyro_turn(*window, card)
+        gyro_turn = None if window is None else \
+            self._gyro_turn(*window, card, None if card is None else drift.turn_weights())
         # The compass's turn less the wave yaw the gyro saw over the same interval (the gyro's turn less
         # r̂): its own carries the waves (frigate SS4: ±0.4°/s over 3 s), which, agreeing by chance with
         # a biased r̂, read as a turn and kept restarting the watch (+1°/s found after 21 s, 31° off).
@@ -488,10 +509,25 @@ class HeadingEstimator(KalmanKernel):
         # not the start-up value.
         ramp, began = drift.ramp_rate(), drift.since - st.drift_time  # ȳ lags the ramp by its averaging time
         correction = 0.0 if gyro_turn is None else gyro_turn - compass_rate
-        if correction * own >= 0.0 or ramp > RAMP_PER_CORRECTION * abs(correction):
-            # The gyro's excess turn does not explain the ramp: while the gyro is trusted ψ̂ runs off
-            # at no more than it (measured 0.1–1.05 ×), so the estimate runs off for another reason (the
-            # 12 m boat 1 s late in a wind step: 0.75°/s against 0.22°/s, ȳ 11°).
+        # The gyro's excess turn must explain the ramp: while the gyro is trusted ψ̂ runs off at no more
+        # than it (measured 0.1–1.05 ×); else the estimate runs off for another reason (the 12 m boat 1 s
+        # late in a wind step: 0.75°/s against 0.22°/s, ȳ 11°).
+        explained = correction * own < 0.0 and ramp <= RAMP_PER_CORRECTION * abs(correction)
+        if card is not None:
+            # Given again CARD_CONFIRM_LAGS of the card's τ later (HeadingDrift.arm): what a compass's step
+            # puts in the card's turn has decayed by then to e⁻² of itself, a bias step's excess has not.
+            # Meanwhile no refusal: it would hold while the excursion lasts, and a fresh draw of the
+            # compass's noise on every reading (±0.16°/s) let a 0.3°/s step go unfound.
+            first = drift.first_verdict
+            if first is not None and self._time - first[0] < CARD_CONFIRM_LAGS * st.drift_card_lags[card][1]:
+                return
+            confirmed = first is not None and correction * first[1] > 0.0 \
+                and abs(correction) >= CONFIRM_SHARE * abs(first[1])
+            if not confirmed and explained:
+                drift.arm(self._time, correction)
+                return
+            explained = confirmed
+        if not explained:
             drift.refuse()
             return
         self._x[BIAS] += correction

@@ -86,8 +86,10 @@ class EstimatorSettings:
     drift_steady_rate: float = math.radians(0.25)
     # The heading sources watched (None: all).
     drift_sources: frozenset[str] | None = None
-    # Of those, the ones read through a damped card, each with its lag τ (s): their turn is compared
-    # with the gyro's through the same first-order lag. Compared with the gyro's own turn, a card's
+    # Of those, the ones read through a damped card, each with its lag τ (s): their turn (the slope of
+    # their readings over 3 s: a magnetic compass is noisy) is compared with the gyro's through the
+    # same first-order lag, and a verdict is given again 2 τ later (a compass's step read through the
+    # card decays by then, a bias step's excess turn does not). Against the gyro's own turn a card's
     # lag reads as a disagreement: a weave or a turn looked like a bias step (a lone 5 s card, 12 m
     # boat SS2: 18 re-learns in 400 s without a fault), so such a card went unwatched and a 1°/s step
     # took the Mariner 100° off course in 2 min by its 2 s card.
@@ -152,6 +154,8 @@ class EstimatorSettings:
                 raise ValueError(f"EstimatorSettings.{name} must be positive and finite, got {value!r}")
         if not (math.isfinite(self.drift_floor) and self.drift_floor >= 0.0):
             raise ValueError(f"EstimatorSettings.drift_floor must be >= 0 (0: off) and finite, got {self.drift_floor!r}")
+        if len({source for source, _ in self.drift_card_lags}) != len(self.drift_card_lags):
+            raise ValueError(f"EstimatorSettings.drift_card_lags lists a source twice: {self.drift_card_lags!r}")
         for source, lag in self.drift_card_lags:
             if not (math.isfinite(lag) and lag > 0.0):
                 raise ValueError(f"EstimatorSettings.drift_card_lags: {source}'s lag must be a finite number > 0 s, "

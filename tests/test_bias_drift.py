@@ -99,6 +99,35 @@ def test_the_limit_is_the_means_own_spread_and_a_turn_keeps_it() -> None:
     assert wander.limit == pytest.approx(math.radians(0.5))  # the floor, until something is read
 
 
+def test_a_noisy_compass_turn_is_its_slope_and_the_gyro_is_weighed_alike() -> None:
+    """A magnetic compass (0.5°, 5 Hz) on a ship yawing in waves: the least-squares slope over 3 s has
+    less spread than the end readings' turn, and the gyro's rate weighed as the slope weighs it
+    (turn_weights) gives the same turn — the wave yaw alike in both, which a plain mean would not."""
+    rng = np.random.default_rng(4)
+    yaw = lambda t: 0.05 * t + math.radians(3.0) * math.sin(1.3 * t)   # noqa: E731
+    yaw_rate = lambda t: 0.05 + math.radians(3.0) * 1.3 * math.cos(1.3 * t)   # noqa: E731
+    end_errors, slope_errors, plain_misses = [], [], []
+    estimator = HeadingEstimator(MODEL, EstimatorSettings())
+    for start in np.arange(0.0, 200.0, 3.1):
+        exact = _drift()
+        noisy = _drift()
+        for k in range(16):
+            t = start + 0.2 * k
+            exact.heading(t, wrap_2pi(yaw(t)))
+            noisy.heading(t, wrap_2pi(yaw(t) + math.radians(0.5) * rng.standard_normal()))
+        window = exact.compass_window()
+        truth = (yaw(window[1]) - yaw(window[0])) / (window[1] - window[0])
+        end_errors.append(noisy.compass_rate() - truth)
+        slope_errors.append(noisy.compass_rate(least_squares=True) - exact.compass_rate(least_squares=True))
+        estimator._x = np.zeros((6,))  # b̂ = 0: the gyro's turn is its weighed mean reading
+        estimator._gyro_readings = deque((t, yaw_rate(t), ()) for t in np.arange(start, start + 3.01, 0.05))
+        slope = exact.compass_rate(least_squares=True)
+        assert estimator._gyro_turn(*window, None, exact.turn_weights()) == pytest.approx(slope, abs=math.radians(0.05))
+        plain_misses.append(abs(estimator._gyro_turn(*window) - slope))
+    assert np.std(slope_errors) < 0.75 * np.std(end_errors)
+    assert max(plain_misses) > math.radians(0.3)
+
+
 def test_a_gap_starts_the_watch_over() -> None:
     drift = _drift()
     for k in range(300):
@@ -147,8 +176,8 @@ def test_a_ramp_the_gyros_turn_does_not_explain_is_not_relearned(monkeypatch: py
     real = HeadingEstimator._gyro_turn
     share = {"nothing": None, "the other way": -1.0, "a tenth of it": 0.1}[gyro_says]
 
-    def gyro_turn(self: HeadingEstimator, start: float, end: float, card: int | None = None) -> float | None:
-        turn = real(self, start, end, card)  # the ship holds its course: the gyro's turn is its bias's excess
+    def gyro_turn(self: HeadingEstimator, start: float, end: float, *how: object) -> float | None:
+        turn = real(self, start, end, *how)  # the ship holds its course: the gyro's turn is its bias's excess
         return None if turn is None or share is None else share * turn
 
     monkeypatch.setattr(HeadingEstimator, "_gyro_turn", gyro_turn)
@@ -409,10 +438,50 @@ def test_a_gyro_bias_step_is_found_through_an_uncompensated_card(tmp_path: Path)
 
 
 def test_a_weave_read_through_a_slow_card_is_not_a_drift(tmp_path: Path) -> None:
-    """The 12 m boat by a 5 s card alone in SS2 weaves (the card's lag in the loop: 14° off at worst);
-    against the gyro's own turn the card's lag read as a bias step, 18 times in 300 s (52° off).
-    Against the gyro's turn through the same lag: none."""
+    """The 12 m boat by a 5 s card alone in SS2 weaves (the card's lag in the loop: 14° off at worst
+    unwatched); against the gyro's own turn the card's lag read as a bias step, 18 times in 300 s (52°
+    off). Against the gyro's turn through the same lag, at most once — where b̂ had wandered, and back
+    towards the gyro's true bias."""
     rig = _by_a_lone_card(tmp_path, "fast_boat", 2, 5.0)
     worst = _worst_off_course(rig, 300.0)
-    assert not rig.daemon.assembly.loop.estimator.bias_relearned
+    estimator = rig.daemon.assembly.loop.estimator
+    assert sum(estimator.bias_relearned.values()) <= 1
     assert worst < 20.0
+    true_bias = rig.vessel.truth().rate_gyro_bias
+    assert abs(math.degrees(estimator.estimate().gyro_bias - true_bias)) < 0.1
+
+
+def test_a_deviation_step_read_through_the_card_is_not_a_drift(tmp_path: Path) -> None:
+    """The Mariner by its 2 s card in SS2, the compass's deviation stepping by 4° (the card follows it
+    with its lag): for the card's τ or two the card turns as the gyro's excess would after a bias
+    step. A verdict is given again 2 τ later, when a step's share has decayed to e⁻² (review: the
+    first version re-learned 3 times, 13.9° off; unwatched 5.0°)."""
+    rig = _by_a_lone_card(tmp_path, "mariner", 2, 2.0)
+    onset = rig.time
+    step = math.radians(4.0)
+    rig.filters.append(lambda source, value: wrap_2pi(value + step * (1.0 - math.exp(-(rig.time - onset) / 2.0)))
+                       if source == "magnetic" else value)
+    worst = _worst_off_course(rig, 200.0)
+    assert not rig.daemon.assembly.loop.estimator.bias_relearned
+    assert worst < 7.0
+
+
+def test_the_gyro_is_lagged_as_the_card_and_waits_for_the_lag_to_settle() -> None:
+    """The gyro's rate through the card's first-order lag: a step reaches 1 − e⁻¹ of itself one τ on;
+    its turn through the lag is not given until the lag has run 2 τ."""
+    tau = 2.0
+    est = HeadingEstimator(MODEL, EstimatorSettings(drift_card_lags=(("magnetic", tau),)))
+    est.update(Reading("magnetic", Measures.HEADING, 1.0, 0.0))
+    for k in range(1, 401):   # 20 s at 20 Hz, 0.1 rad/s from 10 s on
+        t = 0.05 * k
+        est.update(Reading("rate_gyro", Measures.RATE, 0.1 if t > 10.0 else 0.0, t))
+        if k == 200 + round(tau / 0.05):
+            assert est._gyro_readings[-1][2][0] == pytest.approx(0.1 * (1.0 - math.exp(-1.0)), rel=0.02)
+    bias = est.estimate().gyro_bias
+    lagged_mean = 0.1 * (1.0 - tau / 3.0 * (math.exp(-6.0 / tau) - math.exp(-9.0 / tau)))   # over 16–19 s
+    assert est._gyro_turn(16.0, 19.0, 0) + bias == pytest.approx(lagged_mean, abs=2e-4)   # less b̂, as the raw
+    assert est._gyro_turn(16.0, 19.0) + bias == pytest.approx(0.1, abs=1e-9)
+    est.restore(est.checkpoint())   # a rewind: the lag starts again from the first reading given
+    for k in range(1, 21):
+        est.update(Reading("rate_gyro", Measures.RATE, 0.1, 20.0 + 0.05 * k))
+    assert est._gyro_turn(20.05, 21.0, 0) is None and est._gyro_turn(20.05, 21.0) is not None
