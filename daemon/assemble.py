@@ -420,7 +420,8 @@ def estimator(config: Config, profile: VesselProfile, initial_gyro_bias: float =
             # A magnetic compass read through an uncompensated card: its turn against the gyro's through
             # the card's lag (compensated, the reading mapper has taken the lag out already).
             drift_card_lags=((("magnetic", config.lags.magnetic_card_s),)
-                             if config.lags.magnetic_card_s > 0.0 and card_lag_compensation(config) is None else ()),
+                             if "magnetic" in config.daemon.heading_sources and config.lags.magnetic_card_s > 0.0
+                             and card_lag_compensation(config) is None else ()),
             # No card's lag: watched in a turn too, if asked (an unconfigured lag there is a false drift).
             drift_in_turns=frozenset({"gyrocompass"}) if est.bias_drift_in_turns else frozenset(),
             # Back-dated readings (known latency) must stay within the filter's retrodiction window.

@@ -127,6 +127,8 @@ class HeadingEstimator(KalmanKernel):
         # that lag's state: (its first reading's time, its latest's, the lagged rates); None: not begun.
         self._card_index: dict[str, int] = {source: i for i, (source, _) in enumerate(self.settings.drift_card_lags)}
         self._gyro_lag: tuple[float, float, tuple[float, ...]] | None = None
+        self._shortest_card_lag = min((tau for _, tau in self.settings.drift_card_lags), default=math.inf)
+        self._card_lag_gains: tuple[float, tuple[float, ...]] | None = None   # (dt, 1 − e^(−dt/τ) per card)
         self.bias_relearned: dict[str, int] = {}
         self.drift_found: BiasDrift | None = None  # the latest (the daemon takes the estimate back to its `since`)
         self._waves: WaveTracker | None = None
@@ -419,11 +421,13 @@ class HeadingEstimator(KalmanKernel):
             return lagged
         began, last, previous = state
         dt = max(0.0, time - last)
-        if dt > min(tau for _, tau in lags):   # a gap: start again (and wait 2 τ, `_gyro_turn`)
+        if dt > self._shortest_card_lag:   # a gap: start again (and wait 2 τ, `_gyro_turn`)
             self._gyro_lag = None
             return self._lag_gyro(time, rate)
-        lagged = tuple(before + (1.0 - math.exp(-dt / tau)) * (rate - before)
-                       for before, (_, tau) in zip(previous, lags))
+        gains = self._card_lag_gains
+        if gains is None or gains[0] != dt:   # the gyro's interval is mostly the same: exp once
+            gains = self._card_lag_gains = (dt, tuple(1.0 - math.exp(-dt / tau) for _, tau in lags))
+        lagged = tuple(before + gain * (rate - before) for before, gain in zip(previous, gains[1]))
         self._gyro_lag = (began, max(time, last), lagged)
         return lagged
 

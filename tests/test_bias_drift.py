@@ -394,6 +394,9 @@ def test_a_magnetic_compass_is_watched_through_its_card(compensation: str, card_
     estimator = assemble.estimator(config, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml"))
     assert estimator.settings.drift_sources == frozenset({"gyrocompass", "magnetic"})
     assert estimator.settings.drift_card_lags == card_lags
+    gyrocompass_only = parse_config({"vessel": "mariner", "lags": {"magnetic_card_s": card_s}})
+    lags = assemble.estimator(gyrocompass_only, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml")).settings
+    assert lags.drift_card_lags == ()   # no card read: the gyro is not lagged on every reading for nothing
     assert estimator.settings.drift_in_turns == frozenset()  # by default every compass waits for a steady course
     asked = parse_config({"vessel": "mariner", "estimator": {"bias_drift_in_turns": True}})
     in_turns = assemble.estimator(asked, load_vessel(CONFIG_DIR / "vessels" / "mariner.toml")).settings.drift_in_turns
