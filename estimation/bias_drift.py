@@ -115,7 +115,7 @@ class HeadingDrift:
         # While ȳ is past the limit: (since when, the fast mean then, ȳ's sign).
         self._past: tuple[float, float, float] | None = None
         self._refused = False
-        self._first_verdict: tuple[float, float] | None = None   # (time, correction), see `confirmed`
+        self._first_verdict: tuple[float, float] | None = None   # (time, correction), see `arm`
         self._noise_scale_before = 1.0
 
     @property
